@@ -1,0 +1,26 @@
+#![doc = include_str!("../README.md")]
+#![forbid(unsafe_code)]
+
+mod config;
+pub mod contact;
+mod discretize;
+mod error;
+pub mod fe;
+mod linear;
+pub mod modal;
+mod model;
+pub mod presets;
+mod speed;
+mod truth;
+
+pub use config::{
+    BeamElement, Bearing, ContactPlane, Disk, ExternalForce, Gravity, Rayleigh, RotorConfig, SlipVelocity,
+    SpeedProfile, Unbalance,
+};
+pub use contact::{ContactForce, NodeMotion};
+pub use discretize::{Discrete, discretize_polynomial};
+pub use error::ModelError;
+pub use linear::{LinearMethod, MODAL_TOLERANCE};
+pub use model::{InputLayout, Rotor};
+pub use presets::Table1Reading;
+pub use truth::{InitialCondition, TruthIntegrator, TruthSettings, TruthState, TruthStats};

@@ -1,0 +1,537 @@
+//! The reference ("truth") integrator.
+//!
+//! ```text
+//! sub-step k → k+1, t_k = t0 + k h (anchored at the start time)
+//!   F_c  = F_c(η_k, Ω(t_k))           contact, held over the step (ZOH)
+//!   F_u  ≈ cubic Hermite of F_u(t) on [t_k, t_k+1] from F_u, dF_u/dt at both ends
+//!   η_{k+1} = Φ η_k + Γ₀ u₀ + Γ₁ c₁ + Γ₂ c₂ + Γ₃ c₃    (exact for these inputs)
+//! ```
+//!
+//! The linear part is exact over the step, so the only errors are the
+//! Hermite interpolation of the unbalance, O(h⁴) globally (verified by
+//! `tests/truth_convergence.rs`), and the held contact force, O(h) once in
+//! contact. The default step is 10 µs: the contact oscillation with
+//! k̄ = 10⁹ N/m has a period of about 2 ms, so 10 µs resolves it with ~200
+//! steps, and the statistics of the rub (first-contact time, whirl direction
+//! and rate, contact fraction, mean force) agree with a 5 µs run
+//! (`docs/truth-step.md`). Holding the contact force for the paper's 1 ms is
+//! unstable (`docs/reading.md`).
+//!
+//! Grid: [`TruthIntegrator::advance_to`] runs every sub-step whose end lies at
+//! or before the target, with a tolerance of 10⁻⁶ h, so that a master's
+//! communication points such as 0.1000000000000003 s give exactly the
+//! trajectory of exact ones. Outputs are those of the last grid point.
+
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{SpeedProfile, positive};
+use crate::contact::{ContactForce, NodeMotion, contact_force};
+use crate::discretize::discretize_polynomial;
+use crate::fe::{dof_x, dof_y};
+use crate::linear::{Linear, LinearMethod};
+use crate::{ModelError, Rotor};
+
+/// Initial state of a truth run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitialCondition {
+    /// η = 0 (default): the paper's filter starts from ζ̂₀ = 0 and Ω(t0) = 0.
+    #[default]
+    Rest,
+    /// The static deflection under gravity, K d = f_g, at rest.
+    StaticSag,
+    /// A given state η (2 n_dof values).
+    State(Vec<f64>),
+}
+
+/// Settings of the truth integrator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TruthSettings {
+    /// Internal step h in s, > 0 (default: 1e-5, `docs/truth-step.md`).
+    pub step: f64,
+    /// Initial state (default: rest).
+    pub initial: InitialCondition,
+    /// Start time t0 in s (default: 0). The speed profile's time is t − t0.
+    pub start_time: f64,
+    /// Representation of the linear part (default: auto, modal if exact).
+    pub linear: LinearMethod,
+}
+
+impl Default for TruthSettings {
+    fn default() -> Self {
+        Self {
+            step: 1e-5,
+            initial: InitialCondition::Rest,
+            start_time: 0.0,
+            linear: LinearMethod::Auto,
+        }
+    }
+}
+
+impl TruthSettings {
+    /// Checks the values.
+    pub fn validate(&self, n_states: usize) -> Result<(), ModelError> {
+        positive("step", self.step)?;
+        crate::config::finite("start_time", self.start_time)?;
+        if let InitialCondition::State(v) = &self.initial {
+            if v.len() != n_states {
+                return Err(ModelError::Dimension {
+                    what: "initial state",
+                    expected: n_states,
+                    got: v.len(),
+                });
+            }
+            for (i, x) in v.iter().enumerate() {
+                crate::config::finite(&format!("initial.state[{i}]"), *x)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Everything that evolves during a run: a plain-data snapshot that
+/// [`TruthIntegrator::restore`] brings back bit for bit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthState {
+    /// Sub-steps taken since t0.
+    pub k: u64,
+    /// Internal coordinates (physical η, or modal q).
+    pub coords: Vec<f64>,
+    /// φ at the current grid point (rad).
+    pub phi: f64,
+    /// Ω from the input, if the speed comes from an input.
+    pub omega_input: Option<f64>,
+    /// External force (y, x) in N, held.
+    pub external: [f64; 2],
+    /// (k_s, μ) of each contact plane.
+    pub contact_params: Vec<[f64; 2]>,
+    /// Unwrapped orbit angle φ* of the monitor node (rad).
+    pub whirl: f64,
+    /// atan2(y, x) of the monitor node at the current grid point.
+    pub whirl_raw: f64,
+    /// Contact sub-steps so far, per plane.
+    pub contact_steps: Vec<u64>,
+    /// Time of the first contact, if any (s).
+    pub first_contact: Option<f64>,
+}
+
+/// Counters of a run (asserted exactly in tests).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TruthStats {
+    /// Sub-steps taken.
+    pub steps: u64,
+}
+
+/// The truth integrator. See the module docs.
+#[derive(Debug, Clone)]
+pub struct TruthIntegrator {
+    rotor: Rotor,
+    settings: TruthSettings,
+    linear: Linear,
+    state: TruthState,
+    q: DVector<f64>,
+    scratch: DVector<f64>,
+    /// Row-major rows of U for the probed coordinates (modal only), per
+    /// contact plane [y, x, vy, vx], then the monitor node [y, x].
+    probes: Vec<f64>,
+    probe_index: Vec<usize>,
+    monitor: usize,
+    unbalance_cols: Vec<usize>,
+    u0: Vec<f64>,
+    c_hi: Vec<f64>,
+}
+
+impl TruthIntegrator {
+    /// Discretises the rotor at the internal step and sets the initial state.
+    pub fn new(rotor: &Rotor, settings: TruthSettings) -> Result<Self, ModelError> {
+        settings.validate(rotor.n_states())?;
+        let layout = rotor.input_layout().clone();
+        let unbalance_cols: Vec<usize> = layout.unbalance.iter().flat_map(|r| r.clone()).collect();
+        let (phi, gammas) = discretize_polynomial(rotor.state_matrix(), rotor.input_matrix(), settings.step, 3)?;
+        let linear = Linear::new(
+            rotor.state_matrix(),
+            phi,
+            &gammas,
+            &unbalance_cols,
+            settings.step,
+            settings.linear,
+        )?;
+        let cfg = rotor.config();
+        let monitor = cfg
+            .contacts
+            .first()
+            .map(|c| c.node)
+            .or(cfg.unbalance.first().map(|u| u.node))
+            .unwrap_or(cfg.n_nodes().div_ceil(2));
+        let n = rotor.n_dof();
+        let mut probe_index = Vec::new();
+        for c in &cfg.contacts {
+            probe_index.extend([dof_y(c.node), dof_x(c.node), n + dof_y(c.node), n + dof_x(c.node)]);
+        }
+        probe_index.extend([dof_y(monitor), dof_x(monitor)]);
+        let mut probes = Vec::new();
+        if let Linear::Modal(m) = &linear {
+            for &i in &probe_index {
+                probes.extend(m.u.row(i).iter());
+            }
+        }
+        let n_states = rotor.n_states();
+        let mut me = Self {
+            rotor: rotor.clone(),
+            u0: vec![0.0; layout.n_inputs],
+            c_hi: vec![0.0; 3 * unbalance_cols.len()],
+            unbalance_cols,
+            settings,
+            linear,
+            state: TruthState {
+                k: 0,
+                coords: vec![],
+                phi: 0.0,
+                omega_input: None,
+                external: [0.0; 2],
+                contact_params: cfg.contacts.iter().map(|c| [c.stiffness_factor, c.friction]).collect(),
+                whirl: 0.0,
+                whirl_raw: 0.0,
+                contact_steps: vec![0; cfg.contacts.len()],
+                first_contact: None,
+            },
+            q: DVector::zeros(n_states),
+            scratch: DVector::zeros(n_states),
+            probes,
+            probe_index,
+            monitor,
+        };
+        me.reset()?;
+        Ok(me)
+    }
+
+    /// Back to the initial state of the settings (time t0, parameters and
+    /// inputs as configured).
+    pub fn reset(&mut self) -> Result<(), ModelError> {
+        let eta = match &self.settings.initial {
+            InitialCondition::Rest => DVector::zeros(self.rotor.n_states()),
+            InitialCondition::StaticSag => {
+                let d = self.rotor.static_deflection()?;
+                let mut eta = DVector::zeros(self.rotor.n_states());
+                eta.rows_mut(0, d.len()).copy_from(&d);
+                eta
+            }
+            InitialCondition::State(v) => DVector::from_column_slice(v),
+        };
+        let cfg = self.rotor.config();
+        self.q = self.linear.to_internal(&eta);
+        self.state.k = 0;
+        self.state.phi = cfg.speed.phi(0.0);
+        self.state.omega_input = None;
+        self.state.external = [0.0; 2];
+        self.state.contact_params = cfg.contacts.iter().map(|c| [c.stiffness_factor, c.friction]).collect();
+        self.state.contact_steps = vec![0; cfg.contacts.len()];
+        self.state.first_contact = None;
+        let (y, x) = self.monitor_yx();
+        self.state.whirl_raw = y.atan2(x);
+        self.state.whirl = self.state.whirl_raw;
+        Ok(())
+    }
+
+    /// The rotor being integrated.
+    pub fn rotor(&self) -> &Rotor {
+        &self.rotor
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &TruthSettings {
+        &self.settings
+    }
+
+    /// True if the linear part runs in modal coordinates.
+    pub fn is_modal(&self) -> bool {
+        self.linear.is_modal()
+    }
+
+    /// Current time t0 + k h.
+    pub fn time(&self) -> f64 {
+        self.settings.start_time + self.state.k as f64 * self.settings.step
+    }
+
+    /// Sub-steps taken since t0.
+    pub fn steps(&self) -> u64 {
+        self.state.k
+    }
+
+    /// Ω at the current grid point.
+    pub fn omega(&self) -> f64 {
+        self.omega_at(self.state.k)
+    }
+
+    /// φ at the current grid point.
+    pub fn phi(&self) -> f64 {
+        self.state.phi
+    }
+
+    /// Unwrapped orbit angle φ* = atan2(y, x) of the contact node (or the
+    /// unbalance node, or the middle node), rad.
+    pub fn whirl_angle(&self) -> f64 {
+        self.state.whirl
+    }
+
+    /// The node whose orbit angle is tracked.
+    pub fn monitor_node(&self) -> usize {
+        self.monitor
+    }
+
+    /// Time of the first contact sub-step, if any.
+    pub fn first_contact_time(&self) -> Option<f64> {
+        self.state.first_contact
+    }
+
+    /// Number of sub-steps in contact per plane.
+    pub fn contact_steps(&self) -> &[u64] {
+        &self.state.contact_steps
+    }
+
+    /// Sets the external force (y, x) in N, held until changed. An error if
+    /// the rotor has no external-force input.
+    pub fn set_external_force(&mut self, fy: f64, fx: f64) -> Result<(), ModelError> {
+        if self.rotor.input_layout().external.is_none() {
+            return Err(ModelError::bad(
+                "external_force",
+                "none",
+                "an external_force node in the rotor settings",
+            ));
+        }
+        self.state.external = [fy, fx];
+        Ok(())
+    }
+
+    /// Takes Ω from an input (held over each step, φ integrated exactly) or,
+    /// with `None`, from the speed profile again.
+    pub fn set_speed_input(&mut self, omega: Option<f64>) {
+        self.state.omega_input = omega;
+        if omega.is_none() {
+            self.state.phi = self.profile().phi(self.profile_time(self.state.k));
+        }
+    }
+
+    /// Sets (k_s, μ) of contact plane `plane`.
+    pub fn set_contact_parameters(&mut self, plane: usize, k_s: f64, mu: f64) -> Result<(), ModelError> {
+        let n = self.state.contact_params.len();
+        if plane >= n {
+            return Err(ModelError::bad("plane", plane, format!("a contact plane index in 0..{n}")));
+        }
+        crate::config::non_negative("stiffness_factor", k_s)?;
+        crate::config::non_negative("friction", mu)?;
+        self.state.contact_params[plane] = [k_s, mu];
+        Ok(())
+    }
+
+    /// (k_s, μ) of contact plane `plane`.
+    pub fn contact_parameters(&self, plane: usize) -> [f64; 2] {
+        self.state.contact_params[plane]
+    }
+
+    /// The full physical state η at the current grid point.
+    pub fn state(&self) -> DVector<f64> {
+        self.linear.to_physical(&self.q)
+    }
+
+    /// Displacement and velocity of a 1-based node.
+    pub fn node_motion(&self, node: usize) -> NodeMotion {
+        let n = self.rotor.n_dof();
+        NodeMotion {
+            y: self.linear.coordinate(&self.q, dof_y(node)),
+            x: self.linear.coordinate(&self.q, dof_x(node)),
+            vy: self.linear.coordinate(&self.q, n + dof_y(node)),
+            vx: self.linear.coordinate(&self.q, n + dof_x(node)),
+        }
+    }
+
+    /// Contact force of every plane at the current grid point: the force
+    /// applied over the next sub-step.
+    pub fn contact_forces(&self) -> Vec<ContactForce> {
+        let omega = self.omega();
+        self.rotor
+            .config()
+            .contacts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let [ks, mu] = self.state.contact_params[i];
+                contact_force(c, self.node_motion(c.node), omega, ks, mu)
+            })
+            .collect()
+    }
+
+    /// A snapshot of everything that evolves.
+    pub fn snapshot(&self) -> TruthState {
+        let mut s = self.state.clone();
+        s.coords = self.q.as_slice().to_vec();
+        s
+    }
+
+    /// Restores a snapshot taken from an integrator of the same rotor and
+    /// settings.
+    pub fn restore(&mut self, s: &TruthState) -> Result<(), ModelError> {
+        let n = self.q.len();
+        if s.coords.len() != n {
+            return Err(ModelError::Dimension {
+                what: "snapshot coordinates",
+                expected: n,
+                got: s.coords.len(),
+            });
+        }
+        if s.contact_params.len() != self.state.contact_params.len()
+            || s.contact_steps.len() != self.state.contact_steps.len()
+        {
+            return Err(ModelError::Dimension {
+                what: "snapshot contact planes",
+                expected: self.state.contact_params.len(),
+                got: s.contact_params.len(),
+            });
+        }
+        self.q.copy_from_slice(&s.coords);
+        self.state = s.clone();
+        self.state.coords.clear();
+        Ok(())
+    }
+
+    /// The grid index reached by advancing to `t`: every sub-step whose end
+    /// is at or before t, within 10⁻⁶ h.
+    pub fn grid_index(&self, t: f64) -> u64 {
+        let x = (t - self.settings.start_time) / self.settings.step + 1e-6;
+        if x <= 0.0 { 0 } else { x.floor() as u64 }
+    }
+
+    /// Advances over the grid up to time `t` (see the module docs). Returns
+    /// the number of sub-steps taken. A target before the current time takes
+    /// no step.
+    pub fn advance_to(&mut self, t: f64) -> u64 {
+        let target = self.grid_index(t);
+        let start = self.state.k;
+        while self.state.k < target {
+            self.substep();
+        }
+        self.state.k - start
+    }
+
+    /// Advances by exactly `n` sub-steps.
+    pub fn advance_steps(&mut self, n: u64) {
+        for _ in 0..n {
+            self.substep();
+        }
+    }
+
+    fn profile(&self) -> &SpeedProfile {
+        &self.rotor.config().speed
+    }
+
+    fn profile_time(&self, k: u64) -> f64 {
+        k as f64 * self.settings.step
+    }
+
+    fn omega_at(&self, k: u64) -> f64 {
+        match self.state.omega_input {
+            Some(w) => w,
+            None => self.profile().omega(self.profile_time(k)),
+        }
+    }
+
+    fn probe(&self, p: usize) -> f64 {
+        if self.probes.is_empty() {
+            self.q[self.probe_index[p]]
+        } else {
+            let n = self.q.len();
+            let row = &self.probes[p * n..(p + 1) * n];
+            row.iter().zip(self.q.as_slice()).map(|(a, b)| a * b).sum()
+        }
+    }
+
+    fn monitor_yx(&self) -> (f64, f64) {
+        let p = 4 * self.rotor.config().contacts.len();
+        (self.probe(p), self.probe(p + 1))
+    }
+
+    /// One sub-step from grid point k to k+1.
+    fn substep(&mut self) {
+        let h = self.settings.step;
+        let k = self.state.k;
+        let layout = self.rotor.input_layout();
+        let t_rel = self.profile_time(k);
+        let (omega0, omega1, domega0, domega1, phi0, phi1) = match self.state.omega_input {
+            Some(w) => (w, w, 0.0, 0.0, self.state.phi, self.state.phi + w * h),
+            None => {
+                let p = self.profile();
+                let t1 = self.profile_time(k + 1);
+                (p.omega(t_rel), p.omega(t1), p.omega_dot(t_rel), p.omega_dot(t1), self.state.phi, p.phi(t1))
+            }
+        };
+        self.u0.iter_mut().for_each(|v| *v = 0.0);
+        // unbalance: cubic Hermite on [0, h] → Taylor coefficients c0..c3
+        let cfg = self.rotor.config();
+        let m_u = self.unbalance_cols.len();
+        for (i, u) in cfg.unbalance.iter().enumerate() {
+            let me = u.mass * u.eccentricity;
+            let f_and_df = |w: f64, dw: f64, ph: f64| {
+                let (s, c) = (ph + u.phase).sin_cos();
+                let a = me * w * w;
+                let da = 2.0 * me * w * dw;
+                // d/dt [a sin φ, a cos φ] = [da sin + a w cos, da cos − a w sin]
+                ([a * s, a * c], [da * s + a * w * c, da * c - a * w * s])
+            };
+            let (f0, d0) = f_and_df(omega0, domega0, phi0);
+            let (f1, d1) = f_and_df(omega1, domega1, phi1);
+            for comp in 0..2 {
+                let col = 2 * i + comp;
+                let (a0, b0, a1, b1) = (f0[comp], d0[comp], f1[comp], d1[comp]);
+                let c2 = (3.0 * (a1 - a0) / h - 2.0 * b0 - b1) / h;
+                let c3 = (2.0 * (a0 - a1) / h + b0 + b1) / (h * h);
+                self.u0[self.unbalance_cols[col]] = a0;
+                // u(s) = c0 + c1 s + (2 c2) s²/2 + (6 c3) s³/6
+                self.c_hi[col] = b0;
+                self.c_hi[m_u + col] = 2.0 * c2;
+                self.c_hi[2 * m_u + col] = 6.0 * c3;
+            }
+        }
+        if let Some(g) = layout.gravity {
+            self.u0[g] = 1.0;
+        }
+        if let Some(cols) = &layout.external {
+            self.u0[cols.start] = self.state.external[0];
+            self.u0[cols.start + 1] = self.state.external[1];
+        }
+        let t_now = self.settings.start_time + k as f64 * h;
+        for (i, c) in cfg.contacts.iter().enumerate() {
+            let m = NodeMotion {
+                y: self.probe(4 * i),
+                x: self.probe(4 * i + 1),
+                vy: self.probe(4 * i + 2),
+                vx: self.probe(4 * i + 3),
+            };
+            let [ks, mu] = self.state.contact_params[i];
+            let f = contact_force(c, m, omega0, ks, mu);
+            if f.in_contact {
+                self.state.contact_steps[i] += 1;
+                if self.state.first_contact.is_none() {
+                    self.state.first_contact = Some(t_now);
+                }
+            }
+            let cols = &layout.contacts[i];
+            self.u0[cols.start] = f.fy;
+            self.u0[cols.start + 1] = f.fx;
+        }
+        self.linear.step(&mut self.q, &mut self.scratch, &self.u0, &self.c_hi);
+        self.state.k = k + 1;
+        self.state.phi = phi1;
+        let (y, x) = self.monitor_yx();
+        let raw = y.atan2(x);
+        let mut d = raw - self.state.whirl_raw;
+        if d > std::f64::consts::PI {
+            d -= 2.0 * std::f64::consts::PI;
+        } else if d < -std::f64::consts::PI {
+            d += 2.0 * std::f64::consts::PI;
+        }
+        self.state.whirl += d;
+        self.state.whirl_raw = raw;
+    }
+}
