@@ -1,0 +1,114 @@
+//! Covariance back ends: the operations of the filter whose cost grows with
+//! `n²` or `n³`, behind one trait. The filter itself (`crate::Ekf`) does the
+//! `O(n m²)` rest once, for every back end.
+//!
+//! Why the interface sits at this level, and not at single matrix products:
+//! a structure-exploiting back end gains by changing *which* products it
+//! forms (a selection `H` makes `P Hᵀ` a gather; the Joseph form becomes a
+//! rank-`2m` update), so the unit a back end may replace is a covariance
+//! operation. Inside, the dense and structured back ends are written once
+//! against [`crate::DenseKernels`] and run on nalgebra or faer.
+//!
+//! | back end | predict `F P Fᵀ + Q` | update (eq. 41) |
+//! |---|---|---|
+//! | [`DenseBackend`] | forms `F`; two full products, `4 n³` flops | forms `I - K H`; two full products, `4 n³` flops |
+//! | [`StructuredBackend`] | `F₀ P` plus rank-`r` terms, lower half of `(F P) Fᵀ`: `3 n³` flops (faer), never forms `F` | `P + K Vᵀ + V Kᵀ`, lower half: `2 n² m` flops, never forms `K H` |
+//!
+//! A fourth back end, sparse faer (the implicit one-step scheme on
+//! `E η̇ = Ã η` with sparse LU/Cholesky factors, for fine meshes), is not
+//! implemented yet. It needs a third [`crate::JacobianStructure`] variant
+//! carrying the sparse `E` and `Ã` with their symbolic factorisation, and
+//! will implement [`Backend`] like the two here.
+
+mod dense;
+mod structured;
+
+pub use dense::DenseBackend;
+pub use structured::StructuredBackend;
+
+use nalgebra::DMatrix;
+
+/// The process Jacobian of one step, as the back end sees it.
+#[derive(Debug, Clone, Copy)]
+pub enum Jacobian<'a> {
+    /// The full `n × n` matrix `F`.
+    Dense(&'a DMatrix<f64>),
+    /// `F = base + Σ_c values[:, c] e_{columns[c]}ᵀ`.
+    BasePlusColumns {
+        /// Constant part `F₀` (`n × n`).
+        base: &'a DMatrix<f64>,
+        /// Columns touched by the correction.
+        columns: &'a [usize],
+        /// The correction's non-zero columns (`n × r`).
+        values: &'a DMatrix<f64>,
+    },
+}
+
+/// The measurement Jacobian of one update, as the back end sees it.
+#[derive(Debug, Clone, Copy)]
+pub enum Observation<'a> {
+    /// `H` selects the entries `x[indices[0]], x[indices[1]], …`.
+    Selection(&'a [usize]),
+    /// The full `m × n` matrix `H`.
+    Dense(&'a DMatrix<f64>),
+}
+
+/// The covariance operations of an EKF step.
+///
+/// Contract: `p` is exactly symmetric on entry; every output covariance is
+/// written to `out` (the filter swaps it in only if it is finite, so a
+/// diverged filter keeps its last finite `P`) and is exactly symmetric on
+/// return (the filter's "symmetrise P after each step").
+pub trait Backend: std::fmt::Debug {
+    /// Name used in reports and bench ids, e.g. `"dense-faer"`.
+    fn name(&self) -> String;
+
+    /// Allocates workspaces for state dimension `n` and measurement
+    /// dimension `m`; called once by [`crate::Ekf::new`].
+    fn prepare(&mut self, n: usize, m: usize);
+
+    /// `out ← F P Fᵀ + Q` (eq. 37).
+    fn predict_covariance(
+        &mut self,
+        p: &DMatrix<f64>,
+        f: Jacobian<'_>,
+        q: &DMatrix<f64>,
+        out: &mut DMatrix<f64>,
+    );
+
+    /// `u ← P Hᵀ` (`n × m`), the cross covariance that gives the innovation
+    /// covariance `S = H U + R` and the gain `K = U S⁻¹` (eq. 40).
+    fn cross_covariance(&mut self, p: &DMatrix<f64>, h: Observation<'_>, u: &mut DMatrix<f64>);
+
+    /// `out ← (I - K H) P (I - K H)ᵀ + K R Kᵀ` (eq. 41), for any gain `K`.
+    /// `u = P Hᵀ` and `s = H P Hᵀ + R` of this update are passed for back
+    /// ends that use them.
+    #[allow(clippy::too_many_arguments)]
+    fn joseph_update(
+        &mut self,
+        p: &DMatrix<f64>,
+        h: Observation<'_>,
+        k: &DMatrix<f64>,
+        r: &DMatrix<f64>,
+        u: &DMatrix<f64>,
+        s: &DMatrix<f64>,
+        out: &mut DMatrix<f64>,
+    );
+}
+
+/// Copies the strict lower triangle onto the upper one.
+pub(crate) fn mirror_lower(a: &mut DMatrix<f64>) {
+    let n = a.nrows();
+    for j in 0..n {
+        for i in (j + 1)..n {
+            a[(j, i)] = a[(i, j)];
+        }
+    }
+}
+
+/// `out[:, c] ← a[:, columns[c]]`.
+pub(crate) fn gather_columns(a: &DMatrix<f64>, columns: &[usize], out: &mut DMatrix<f64>) {
+    for (c, &col) in columns.iter().enumerate() {
+        out.column_mut(c).copy_from(&a.column(col));
+    }
+}

@@ -1,0 +1,543 @@
+//! The extended Kalman filter, written once against [`crate::Backend`].
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::backend::{Backend, Jacobian, Observation};
+use crate::model::{JacobianStructure, MeasurementModel, MeasurementStructure, ProcessModel};
+use crate::validate::{
+    Definiteness, check_covariance, check_finite_matrix, check_shape, check_vector, cholesky,
+    cholesky_solve_in_place, symmetrise_in_place, symmetrised,
+};
+use crate::EkfError;
+
+/// Initial estimate and noise covariances of a filter, checked by
+/// [`Ekf::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterSetup {
+    /// Initial estimate `x̂₀` (length `n`; the paper: `ζ̂₀ = 0`).
+    pub x0: DVector<f64>,
+    /// Initial error covariance `P₀` (`n × n`, symmetric positive
+    /// semidefinite; the paper: `10⁻⁴ I₇₄`).
+    pub p0: DMatrix<f64>,
+    /// Process-noise covariance `Q` (`n × n`, symmetric positive
+    /// semidefinite; eq. 19).
+    pub q: DMatrix<f64>,
+    /// Measurement-noise covariance `R` (`m × m`, symmetric positive
+    /// definite; eq. 33).
+    pub r: DMatrix<f64>,
+}
+
+/// Which half of a step found the problem.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// [`Ekf::predict`].
+    Predict,
+    /// [`Ekf::update`].
+    Update,
+}
+
+/// Why a filter diverged. The filter keeps the last finite `x̂` and `P`
+/// (those from before the failing step) and reports this outcome for every
+/// later call.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Divergence {
+    /// The new state estimate has a NaN or infinite entry.
+    NonFiniteState {
+        /// Step index `k` of the estimate that failed.
+        step: u64,
+        /// Where.
+        stage: Stage,
+        /// First non-finite entry.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// The new error covariance has a NaN or infinite entry.
+    NonFiniteCovariance {
+        /// Step index `k` of the estimate that failed.
+        step: u64,
+        /// Where.
+        stage: Stage,
+        /// Row of the first non-finite entry.
+        row: usize,
+        /// Column of the first non-finite entry.
+        col: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// The innovation covariance `S = H P Hᵀ + R` failed its Cholesky
+    /// factorisation (not positive definite, or not finite).
+    InnovationCovarianceNotPositiveDefinite {
+        /// Step index `k` of the update.
+        step: u64,
+        /// Failing pivot.
+        pivot: usize,
+        /// Pivot value before the square root.
+        value: f64,
+    },
+}
+
+/// Outcome of [`Ekf::predict`], [`Ekf::update`] or [`Ekf::step`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepStatus {
+    /// A prediction was made (returned by [`Ekf::predict`]).
+    Predicted,
+    /// A measurement update was made; `nis = νᵀ S⁻¹ ν`.
+    Updated {
+        /// Normalised innovation squared of this update.
+        nis: f64,
+    },
+    /// The measurement had a non-finite entry: the update was skipped and the
+    /// prediction is the estimate.
+    MeasurementSkipped {
+        /// First non-finite entry of the measurement.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// The filter has diverged (now or earlier).
+    Diverged(Divergence),
+}
+
+/// Work counters, asserted exactly by the tests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Stats {
+    /// Completed predictions.
+    pub predictions: u64,
+    /// Completed measurement updates.
+    pub updates: u64,
+    /// Measurements skipped because they were not finite.
+    pub skipped_measurements: u64,
+}
+
+/// Extended Kalman filter with the Joseph-form update (eqs. 36–41), over a
+/// process model `P`, a measurement model `M` and a covariance back end `B`.
+#[derive(Debug)]
+pub struct Ekf<P, M, B> {
+    process: P,
+    measurement: M,
+    backend: B,
+    jacobian_structure: JacobianStructure,
+    measurement_structure: MeasurementStructure,
+    q: DMatrix<f64>,
+    r: DMatrix<f64>,
+    x: DVector<f64>,
+    p: DMatrix<f64>,
+    step: u64,
+    stats: Stats,
+    diverged: Option<Divergence>,
+    // Per-step results.
+    innovation: DVector<f64>,
+    s: DMatrix<f64>,
+    gain: DMatrix<f64>,
+    nis: Option<f64>,
+    // Workspaces.
+    x_next: DVector<f64>,
+    p_next: DMatrix<f64>,
+    jac_values: DMatrix<f64>,
+    h_values: DMatrix<f64>,
+    z_pred: DVector<f64>,
+    u: DMatrix<f64>,
+    chol: DMatrix<f64>,
+    solve_buf: Vec<f64>,
+}
+
+fn first_non_finite_vec(v: &DVector<f64>) -> Option<(usize, f64)> {
+    v.iter().enumerate().find(|(_, x)| !x.is_finite()).map(|(i, &x)| (i, x))
+}
+
+fn first_non_finite_mat(a: &DMatrix<f64>) -> Option<(usize, usize, f64)> {
+    let n = a.nrows();
+    a.as_slice()
+        .iter()
+        .position(|x| !x.is_finite())
+        .map(|idx| (idx % n, idx / n, a.as_slice()[idx]))
+}
+
+impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
+    /// Builds a filter after checking every input.
+    ///
+    /// # Errors
+    /// - [`EkfError::ZeroDimension`] if `n` or `m` is 0;
+    /// - [`EkfError::DimensionMismatch`] for any wrongly sized model or setup
+    ///   entry;
+    /// - [`EkfError::IndexOutOfRange`] for a selected state or Jacobian column
+    ///   outside the state;
+    /// - [`EkfError::NonFinite`] for non-finite `x0`, `P0`, `Q`, `R` or `F₀`;
+    /// - [`EkfError::NotSymmetric`], [`EkfError::NotPositiveSemidefinite`]
+    ///   (`P0`, `Q`) and [`EkfError::NotPositiveDefinite`] (`R`).
+    pub fn new(
+        process: P,
+        measurement: M,
+        setup: FilterSetup,
+        mut backend: B,
+    ) -> Result<Self, EkfError> {
+        let n = process.state_dim();
+        let m = measurement.measurement_dim();
+        if n == 0 {
+            return Err(EkfError::ZeroDimension {
+                what: "state dimension",
+            });
+        }
+        if m == 0 {
+            return Err(EkfError::ZeroDimension {
+                what: "measurement dimension",
+            });
+        }
+        if measurement.state_dim() != n {
+            return Err(EkfError::DimensionMismatch {
+                what: "measurement model state dimension",
+                expected: (n, 1),
+                got: (measurement.state_dim(), 1),
+            });
+        }
+        let jacobian_structure = process.jacobian_structure();
+        let jac_shape = match &jacobian_structure {
+            JacobianStructure::Dense => (n, n),
+            JacobianStructure::BasePlusColumns { base, columns } => {
+                check_shape("Jacobian base F0", base, n, n)?;
+                check_finite_matrix("Jacobian base F0", base)?;
+                if let Some(&index) = columns.iter().find(|&&c| c >= n) {
+                    return Err(EkfError::IndexOutOfRange {
+                        what: "Jacobian correction column",
+                        index,
+                        dim: n,
+                    });
+                }
+                (n, columns.len())
+            }
+        };
+        let measurement_structure = measurement.structure();
+        if let MeasurementStructure::Selection(indices) = &measurement_structure {
+            if indices.len() != m {
+                return Err(EkfError::DimensionMismatch {
+                    what: "selection indices",
+                    expected: (m, 1),
+                    got: (indices.len(), 1),
+                });
+            }
+            if let Some(&index) = indices.iter().find(|&&i| i >= n) {
+                return Err(EkfError::IndexOutOfRange {
+                    what: "measured state",
+                    index,
+                    dim: n,
+                });
+            }
+        }
+        check_vector("x0", &setup.x0, n)?;
+        check_covariance("P0", &setup.p0, n, Definiteness::Semi)?;
+        check_covariance("Q", &setup.q, n, Definiteness::Semi)?;
+        check_covariance("R", &setup.r, m, Definiteness::Definite)?;
+
+        backend.prepare(n, m);
+        Ok(Self {
+            process,
+            measurement,
+            backend,
+            jacobian_structure,
+            measurement_structure,
+            q: symmetrised(&setup.q),
+            r: symmetrised(&setup.r),
+            x: setup.x0,
+            p: symmetrised(&setup.p0),
+            step: 0,
+            stats: Stats::default(),
+            diverged: None,
+            innovation: DVector::zeros(m),
+            s: DMatrix::zeros(m, m),
+            gain: DMatrix::zeros(n, m),
+            nis: None,
+            x_next: DVector::zeros(n),
+            p_next: DMatrix::zeros(n, n),
+            jac_values: DMatrix::zeros(jac_shape.0, jac_shape.1),
+            h_values: DMatrix::zeros(m, n),
+            z_pred: DVector::zeros(m),
+            u: DMatrix::zeros(n, m),
+            chol: DMatrix::zeros(m, m),
+            solve_buf: vec![0.0; m],
+        })
+    }
+
+    fn diverge(&mut self, d: Divergence) -> StepStatus {
+        self.diverged = Some(d.clone());
+        StepStatus::Diverged(d)
+    }
+
+    /// Prediction (eqs. 36–38): `x̂ ← f_k(x̂)`, `P ← F_k P F_kᵀ + Q`, with
+    /// `F_k` the Jacobian at the old `x̂`. Advances the step index.
+    ///
+    /// # Errors
+    /// [`EkfError::DimensionMismatch`] if the process model resized its
+    /// output buffers.
+    pub fn predict(&mut self) -> Result<StepStatus, EkfError> {
+        if let Some(d) = &self.diverged {
+            return Ok(StepStatus::Diverged(d.clone()));
+        }
+        let n = self.x.len();
+        self.nis = None;
+        self.process
+            .propagate(self.step, &self.x, &mut self.x_next);
+        check_vector_len("process model output x_next", &self.x_next, n)?;
+        self.jac_values.fill(0.0);
+        let jac_shape = self.jac_values.shape();
+        self.process
+            .jacobian(self.step, &self.x, &mut self.jac_values);
+        if self.jac_values.shape() != jac_shape {
+            return Err(EkfError::DimensionMismatch {
+                what: "process model Jacobian values",
+                expected: jac_shape,
+                got: self.jac_values.shape(),
+            });
+        }
+        if let Some((index, value)) = first_non_finite_vec(&self.x_next) {
+            let step = self.step;
+            return Ok(self.diverge(Divergence::NonFiniteState {
+                step,
+                stage: Stage::Predict,
+                index,
+                value,
+            }));
+        }
+        let f = match &self.jacobian_structure {
+            JacobianStructure::Dense => Jacobian::Dense(&self.jac_values),
+            JacobianStructure::BasePlusColumns { base, columns } => Jacobian::BasePlusColumns {
+                base,
+                columns,
+                values: &self.jac_values,
+            },
+        };
+        self.backend
+            .predict_covariance(&self.p, f, &self.q, &mut self.p_next);
+        if let Some((row, col, value)) = first_non_finite_mat(&self.p_next) {
+            let step = self.step;
+            return Ok(self.diverge(Divergence::NonFiniteCovariance {
+                step,
+                stage: Stage::Predict,
+                row,
+                col,
+                value,
+            }));
+        }
+        std::mem::swap(&mut self.x, &mut self.x_next);
+        std::mem::swap(&mut self.p, &mut self.p_next);
+        self.step += 1;
+        self.stats.predictions += 1;
+        Ok(StepStatus::Predicted)
+    }
+
+    /// Measurement update (eqs. 39–41, Joseph form) with measurement `z`
+    /// (length `m`). A non-finite entry in `z` skips the update.
+    ///
+    /// # Errors
+    /// [`EkfError::DimensionMismatch`] if `z` does not have length `m`, or if
+    /// the measurement model resized its output buffers.
+    pub fn update(&mut self, z: &[f64]) -> Result<StepStatus, EkfError> {
+        if let Some(d) = &self.diverged {
+            return Ok(StepStatus::Diverged(d.clone()));
+        }
+        let n = self.x.len();
+        let m = self.innovation.len();
+        self.nis = None;
+        if z.len() != m {
+            return Err(EkfError::DimensionMismatch {
+                what: "measurement z",
+                expected: (m, 1),
+                got: (z.len(), 1),
+            });
+        }
+        if let Some((index, &value)) = z.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            self.stats.skipped_measurements += 1;
+            return Ok(StepStatus::MeasurementSkipped { index, value });
+        }
+        self.measurement.predict(&self.x, &mut self.z_pred);
+        check_vector_len("measurement model output z_pred", &self.z_pred, m)?;
+        let h = match &self.measurement_structure {
+            MeasurementStructure::Selection(indices) => Observation::Selection(indices),
+            MeasurementStructure::Dense => {
+                self.h_values.fill(0.0);
+                self.measurement.jacobian(&self.x, &mut self.h_values);
+                if self.h_values.shape() != (m, n) {
+                    return Err(EkfError::DimensionMismatch {
+                        what: "measurement model Jacobian",
+                        expected: (m, n),
+                        got: self.h_values.shape(),
+                    });
+                }
+                Observation::Dense(&self.h_values)
+            }
+        };
+        for (i, zi) in z.iter().enumerate() {
+            self.innovation[i] = zi - self.z_pred[i];
+        }
+        // U = P Hᵀ, S = H U + R (eq. 40's bracket).
+        self.backend.cross_covariance(&self.p, h, &mut self.u);
+        match h {
+            Observation::Selection(indices) => {
+                for (a, &ia) in indices.iter().enumerate() {
+                    for b in 0..m {
+                        self.s[(a, b)] = self.u[(ia, b)] + self.r[(a, b)];
+                    }
+                }
+            }
+            Observation::Dense(hm) => {
+                self.s.copy_from(&self.r);
+                self.s.gemm(1.0, hm, &self.u, 1.0);
+            }
+        }
+        symmetrise_in_place(&mut self.s);
+        if let Err((pivot, value)) = cholesky(&self.s, &mut self.chol) {
+            let step = self.step;
+            return Ok(
+                self.diverge(Divergence::InnovationCovarianceNotPositiveDefinite {
+                    step,
+                    pivot,
+                    value,
+                }),
+            );
+        }
+        // K = U S⁻¹ (eq. 40), row by row.
+        for i in 0..n {
+            for c in 0..m {
+                self.solve_buf[c] = self.u[(i, c)];
+            }
+            cholesky_solve_in_place(&self.chol, &mut self.solve_buf);
+            for c in 0..m {
+                self.gain[(i, c)] = self.solve_buf[c];
+            }
+        }
+        // NIS = νᵀ S⁻¹ ν.
+        self.solve_buf.copy_from_slice(self.innovation.as_slice());
+        cholesky_solve_in_place(&self.chol, &mut self.solve_buf);
+        let nis: f64 = self
+            .innovation
+            .iter()
+            .zip(&self.solve_buf)
+            .map(|(a, b)| a * b)
+            .sum();
+        // x̂ ← x̂ + K ν (eq. 39).
+        self.x_next.copy_from(&self.x);
+        self.x_next.gemv(1.0, &self.gain, &self.innovation, 1.0);
+        if let Some((index, value)) = first_non_finite_vec(&self.x_next) {
+            let step = self.step;
+            return Ok(self.diverge(Divergence::NonFiniteState {
+                step,
+                stage: Stage::Update,
+                index,
+                value,
+            }));
+        }
+        self.backend.joseph_update(
+            &self.p,
+            h,
+            &self.gain,
+            &self.r,
+            &self.u,
+            &self.s,
+            &mut self.p_next,
+        );
+        if let Some((row, col, value)) = first_non_finite_mat(&self.p_next) {
+            let step = self.step;
+            return Ok(self.diverge(Divergence::NonFiniteCovariance {
+                step,
+                stage: Stage::Update,
+                row,
+                col,
+                value,
+            }));
+        }
+        std::mem::swap(&mut self.x, &mut self.x_next);
+        std::mem::swap(&mut self.p, &mut self.p_next);
+        self.stats.updates += 1;
+        self.nis = Some(nis);
+        Ok(StepStatus::Updated { nis })
+    }
+
+    /// One filter step: [`Ekf::predict`], then [`Ekf::update`] with `z`.
+    ///
+    /// # Errors
+    /// As [`Ekf::predict`] and [`Ekf::update`].
+    pub fn step(&mut self, z: &[f64]) -> Result<StepStatus, EkfError> {
+        match self.predict()? {
+            StepStatus::Predicted => self.update(z),
+            other => Ok(other),
+        }
+    }
+
+    /// Current estimate `x̂`.
+    pub fn state(&self) -> &DVector<f64> {
+        &self.x
+    }
+
+    /// Current error covariance `P` (exactly symmetric).
+    pub fn covariance(&self) -> &DMatrix<f64> {
+        &self.p
+    }
+
+    /// Step index `k` of the current estimate (number of predictions made).
+    pub fn step_index(&self) -> u64 {
+        self.step
+    }
+
+    /// Innovation `ν = z - h(x̂⁻)` of the last update, if the last call was a
+    /// completed update.
+    pub fn innovation(&self) -> Option<&DVector<f64>> {
+        self.nis.map(|_| &self.innovation)
+    }
+
+    /// Innovation covariance `S = H P⁻ Hᵀ + R` of the last completed update.
+    pub fn innovation_covariance(&self) -> Option<&DMatrix<f64>> {
+        self.nis.map(|_| &self.s)
+    }
+
+    /// Gain `K` (eq. 40) of the last completed update.
+    pub fn gain(&self) -> Option<&DMatrix<f64>> {
+        self.nis.map(|_| &self.gain)
+    }
+
+    /// Normalised innovation squared `νᵀ S⁻¹ ν` of the last completed
+    /// update. For a consistent filter its mean is `m`.
+    pub fn nis(&self) -> Option<f64> {
+        self.nis
+    }
+
+    /// The divergence, if the filter has diverged.
+    pub fn divergence(&self) -> Option<&Divergence> {
+        self.diverged.as_ref()
+    }
+
+    /// Work counters.
+    pub fn stats(&self) -> Stats {
+        self.stats
+    }
+
+    /// Name of the back end.
+    pub fn backend_name(&self) -> String {
+        self.backend.name()
+    }
+
+    /// The process model.
+    pub fn process(&self) -> &P {
+        &self.process
+    }
+
+    /// The process model, to change known inputs between steps.
+    pub fn process_mut(&mut self) -> &mut P {
+        &mut self.process
+    }
+
+    /// The measurement model.
+    pub fn measurement(&self) -> &M {
+        &self.measurement
+    }
+}
+
+fn check_vector_len(what: &'static str, v: &DVector<f64>, n: usize) -> Result<(), EkfError> {
+    if v.len() != n {
+        return Err(EkfError::DimensionMismatch {
+            what,
+            expected: (n, 1),
+            got: (v.len(), 1),
+        });
+    }
+    Ok(())
+}

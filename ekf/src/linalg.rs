@@ -1,0 +1,240 @@
+//! The small dense linear-algebra interface the back ends are written
+//! against (in the spirit of diffsol's `Matrix` trait and russell's
+//! `russell_lab`): matrix products with optional transposes, on column-major
+//! storage. All matrices are stored as `nalgebra::DMatrix<f64>`, the one
+//! container type of the crate; a kernel set decides which library computes
+//! the products. faer works on zero-copy views of the same storage.
+//!
+//! Both kernel sets run single-threaded (`Par::Seq` for faer, nalgebra's
+//! `matrixmultiply` path), so timings compare algorithms, not thread pools,
+//! and results are deterministic.
+
+use std::fmt::Debug;
+
+use nalgebra::DMatrix;
+
+/// Whether an operand of [`DenseKernels::gemm`] is used as is or transposed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Op {
+    /// `A`.
+    N,
+    /// `Aᵀ`.
+    T,
+}
+
+/// Dense matrix products: the only operations whose cost grows like `n³`.
+pub trait DenseKernels: Debug + Default + Clone {
+    /// Short name used in reports and bench ids.
+    const NAME: &'static str;
+
+    /// `C ← α op(A) op(B)`, or `C ← C + α op(A) op(B)` if `accumulate`.
+    ///
+    /// # Panics
+    /// If the shapes do not match (an internal error: the filter checks all
+    /// user-supplied shapes before any product runs).
+    fn gemm(
+        c: &mut DMatrix<f64>,
+        accumulate: bool,
+        alpha: f64,
+        a: &DMatrix<f64>,
+        op_a: Op,
+        b: &DMatrix<f64>,
+        op_b: Op,
+    );
+
+    /// As [`DenseKernels::gemm`] for a square `C` of which only the lower
+    /// triangle (with the diagonal) is needed: the strict upper triangle is
+    /// left unspecified. Kernels that can, compute only the lower half
+    /// (about half the work of a full product).
+    fn gemm_lower(
+        c: &mut DMatrix<f64>,
+        accumulate: bool,
+        alpha: f64,
+        a: &DMatrix<f64>,
+        op_a: Op,
+        b: &DMatrix<f64>,
+        op_b: Op,
+    ) {
+        Self::gemm(c, accumulate, alpha, a, op_a, b, op_b);
+    }
+}
+
+/// nalgebra's `gemm` (which hands large products to `matrixmultiply`).
+/// [`DenseKernels::gemm_lower`] computes the full product.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Nalgebra;
+
+/// faer's `matmul`, sequential; [`DenseKernels::gemm_lower`] uses faer's
+/// triangular `matmul` and computes only the lower half.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Faer;
+
+impl DenseKernels for Nalgebra {
+    const NAME: &'static str = "nalgebra";
+
+    fn gemm(
+        c: &mut DMatrix<f64>,
+        accumulate: bool,
+        alpha: f64,
+        a: &DMatrix<f64>,
+        op_a: Op,
+        b: &DMatrix<f64>,
+        op_b: Op,
+    ) {
+        // A transposed operand is copied (O(size), against the product's
+        // O(n³)) rather than passed as a row-strided view: nalgebra 0.34's
+        // small-matrix fallback of `gemm` (any dimension <= 5, e.g. the
+        // `n × m` products with m = 4) indexes out of bounds on views whose
+        // row stride is not 1 (caught by the debug UB checks).
+        let at;
+        let a = match op_a {
+            Op::N => a,
+            Op::T => {
+                at = a.transpose();
+                &at
+            }
+        };
+        let bt;
+        let b = match op_b {
+            Op::N => b,
+            Op::T => {
+                bt = b.transpose();
+                &bt
+            }
+        };
+        let beta = if accumulate { 1.0 } else { 0.0 };
+        c.gemm(alpha, a, b, beta);
+    }
+}
+
+fn faer_view(a: &DMatrix<f64>, op: Op) -> faer::MatRef<'_, f64> {
+    let v = faer::MatRef::from_column_major_slice(a.as_slice(), a.nrows(), a.ncols());
+    match op {
+        Op::N => v,
+        Op::T => v.transpose(),
+    }
+}
+
+fn faer_accum(accumulate: bool) -> faer::Accum {
+    if accumulate {
+        faer::Accum::Add
+    } else {
+        faer::Accum::Replace
+    }
+}
+
+impl DenseKernels for Faer {
+    const NAME: &'static str = "faer";
+
+    fn gemm(
+        c: &mut DMatrix<f64>,
+        accumulate: bool,
+        alpha: f64,
+        a: &DMatrix<f64>,
+        op_a: Op,
+        b: &DMatrix<f64>,
+        op_b: Op,
+    ) {
+        let (r, k) = c.shape();
+        let dst = faer::MatMut::from_column_major_slice_mut(c.as_mut_slice(), r, k);
+        faer::linalg::matmul::matmul(
+            dst,
+            faer_accum(accumulate),
+            faer_view(a, op_a),
+            faer_view(b, op_b),
+            alpha,
+            faer::Par::Seq,
+        );
+    }
+
+    fn gemm_lower(
+        c: &mut DMatrix<f64>,
+        accumulate: bool,
+        alpha: f64,
+        a: &DMatrix<f64>,
+        op_a: Op,
+        b: &DMatrix<f64>,
+        op_b: Op,
+    ) {
+        use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+        let (r, k) = c.shape();
+        let dst = faer::MatMut::from_column_major_slice_mut(c.as_mut_slice(), r, k);
+        matmul(
+            dst,
+            BlockStructure::TriangularLower,
+            faer_accum(accumulate),
+            faer_view(a, op_a),
+            BlockStructure::Rectangular,
+            faer_view(b, op_b),
+            BlockStructure::Rectangular,
+            alpha,
+            faer::Par::Seq,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(r: usize, c: usize, seed: f64) -> DMatrix<f64> {
+        DMatrix::from_fn(r, c, |i, j| ((i * 7 + j * 3) as f64 * 0.37 + seed).sin())
+    }
+
+    fn reference(a: &DMatrix<f64>, op_a: Op, b: &DMatrix<f64>, op_b: Op) -> DMatrix<f64> {
+        let a = if op_a == Op::T { a.transpose() } else { a.clone() };
+        let b = if op_b == Op::T { b.transpose() } else { b.clone() };
+        // Naive triple loop, independent of both libraries' kernels.
+        DMatrix::from_fn(a.nrows(), b.ncols(), |i, j| {
+            (0..a.ncols()).map(|k| a[(i, k)] * b[(k, j)]).sum()
+        })
+    }
+
+    fn check<K: DenseKernels>() {
+        // Sizes on both sides of nalgebra's small-matrix threshold.
+        for &(m, k, n) in &[(3, 2, 4), (9, 7, 11), (40, 33, 4)] {
+            for op_a in [Op::N, Op::T] {
+                for op_b in [Op::N, Op::T] {
+                    let a = match op_a {
+                        Op::N => sample(m, k, 0.1),
+                        Op::T => sample(k, m, 0.1),
+                    };
+                    let b = match op_b {
+                        Op::N => sample(k, n, 0.7),
+                        Op::T => sample(n, k, 0.7),
+                    };
+                    let want = reference(&a, op_a, &b, op_b) * 1.5;
+                    let mut c = DMatrix::from_element(m, n, f64::NAN);
+                    K::gemm(&mut c, false, 1.5, &a, op_a, &b, op_b);
+                    let tol = 1e-14 * want.amax() * k as f64;
+                    assert!((&c - &want).amax() <= tol, "{} {op_a:?}{op_b:?}", K::NAME);
+                    let mut acc = DMatrix::from_element(m, n, 2.0);
+                    K::gemm(&mut acc, true, 1.5, &a, op_a, &b, op_b);
+                    let want_acc = want.add_scalar(2.0);
+                    assert!((&acc - &want_acc).amax() <= tol + 4.0 * f64::EPSILON);
+                }
+            }
+        }
+        // Lower-triangular product: only the lower half is promised.
+        let a = sample(12, 5, 0.3);
+        let b = sample(12, 5, 0.9);
+        let want = reference(&a, Op::N, &b, Op::T);
+        let mut c = DMatrix::zeros(12, 12);
+        K::gemm_lower(&mut c, false, 1.0, &a, Op::N, &b, Op::T);
+        for j in 0..12 {
+            for i in j..12 {
+                assert!((c[(i, j)] - want[(i, j)]).abs() <= 1e-14 * 5.0);
+            }
+        }
+    }
+
+    #[test]
+    fn nalgebra_kernels_match_naive_products() {
+        check::<Nalgebra>();
+    }
+
+    #[test]
+    fn faer_kernels_match_naive_products() {
+        check::<Faer>();
+    }
+}

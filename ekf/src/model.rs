@@ -1,0 +1,179 @@
+//! The two model traits the filter is written against, the structure
+//! declarations that let a back end exploit sparsity, and two ready-made
+//! measurement models.
+
+use nalgebra::{DMatrix, DVector};
+
+/// How the Jacobian `F_k = ∂f/∂x` of a process model is given. Declared once,
+/// when the filter is built; the values are filled every step by
+/// [`ProcessModel::jacobian`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum JacobianStructure {
+    /// A general `n × n` matrix, filled completely every step.
+    Dense,
+    /// `F_k = F₀ + ΔF_k`, with a constant dense base `F₀` (`n × n`) and a
+    /// correction `ΔF_k` that is non-zero only in the listed columns. Every
+    /// step the model fills the `n × r` matrix whose column `c` is column
+    /// `columns[c]` of `ΔF_k` (`r = columns.len()`; a repeated index adds).
+    ///
+    /// This is the paper's eq. (20): `F₀ = blockdiag(A_d, I₂)` and the contact
+    /// term `N_d Θ ∂ϱ/∂ζ` touches only the columns of `y₅, x₅, k_s, μ`
+    /// (eq. 22), so `r = 4` and the correction has rank 2.
+    BasePlusColumns {
+        /// The constant part `F₀`, `n × n`.
+        base: DMatrix<f64>,
+        /// The columns in which `ΔF_k` may be non-zero.
+        columns: Vec<usize>,
+    },
+}
+
+/// How the Jacobian `H_k = ∂h/∂x` of a measurement model is given. Declared
+/// once, when the filter is built.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum MeasurementStructure {
+    /// `h(x) = (x[i₀], x[i₁], …)`: `H` only selects entries (the paper's `C`
+    /// of eq. 32). A model that declares this promises that
+    /// [`MeasurementModel::predict`] returns exactly those entries; the
+    /// filter then uses only the indices for the covariance algebra and never
+    /// calls [`MeasurementModel::jacobian`].
+    Selection(Vec<usize>),
+    /// A general `m × n` Jacobian, filled every update by
+    /// [`MeasurementModel::jacobian`].
+    Dense,
+}
+
+/// A discrete-time nonlinear process model `x_{k+1} = f_k(x_k) + q_k`, with
+/// `q_k ~ N(0, Q)` (eq. 18).
+///
+/// Known inputs `u_k` (eq. 36) belong to the model: it receives the step index
+/// `k` and may hold its own input schedule or be changed between steps through
+/// [`crate::Ekf::process_mut`].
+pub trait ProcessModel {
+    /// State dimension `n`.
+    fn state_dim(&self) -> usize;
+
+    /// The structure of the Jacobian; called once by [`crate::Ekf::new`].
+    fn jacobian_structure(&self) -> JacobianStructure;
+
+    /// `x_next = f_k(x)` (eq. 36). `x_next` has length `n` and holds
+    /// garbage on entry.
+    fn propagate(&mut self, step: u64, x: &DVector<f64>, x_next: &mut DVector<f64>);
+
+    /// The Jacobian of `f_k` at `x` (eq. 38), called after
+    /// [`ProcessModel::propagate`] with the same `step` and `x`. `values` is
+    /// zeroed before the call and is `n × n` for
+    /// [`JacobianStructure::Dense`], or `n × r` (the non-zero columns of
+    /// `ΔF_k`) for [`JacobianStructure::BasePlusColumns`].
+    fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>);
+}
+
+/// A measurement model `z_k = h(x_k) + r_k`, with `r_k ~ N(0, R)` (eq. 31).
+pub trait MeasurementModel {
+    /// State dimension `n`.
+    fn state_dim(&self) -> usize;
+
+    /// Measurement dimension `m`.
+    fn measurement_dim(&self) -> usize;
+
+    /// The structure of the Jacobian; called once by [`crate::Ekf::new`].
+    fn structure(&self) -> MeasurementStructure;
+
+    /// `z = h(x)`; `z` has length `m`.
+    fn predict(&self, x: &DVector<f64>, z: &mut DVector<f64>);
+
+    /// `H = ∂h/∂x` at `x` (`m × n`, zeroed before the call). Called only for
+    /// [`MeasurementStructure::Dense`].
+    fn jacobian(&self, x: &DVector<f64>, h: &mut DMatrix<f64>);
+}
+
+/// Measurement of selected state entries, `z = (x[i₀], x[i₁], …)`: the
+/// paper's `C` of eq. (32) with the indices `[4, 5, 28, 29]` (zero-based:
+/// `y₂, x₂, y₈, x₈`). Declares [`MeasurementStructure::Selection`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SelectionMeasurement {
+    state_dim: usize,
+    indices: Vec<usize>,
+}
+
+impl SelectionMeasurement {
+    /// Selection of `indices` (zero-based) out of a state of size
+    /// `state_dim`. The indices are checked by [`crate::Ekf::new`].
+    pub fn new(state_dim: usize, indices: Vec<usize>) -> Self {
+        Self { state_dim, indices }
+    }
+
+    /// The selected indices.
+    pub fn indices(&self) -> &[usize] {
+        &self.indices
+    }
+}
+
+impl MeasurementModel for SelectionMeasurement {
+    fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+    fn measurement_dim(&self) -> usize {
+        self.indices.len()
+    }
+    fn structure(&self) -> MeasurementStructure {
+        MeasurementStructure::Selection(self.indices.clone())
+    }
+    fn predict(&self, x: &DVector<f64>, z: &mut DVector<f64>) {
+        for (zi, &i) in z.iter_mut().zip(&self.indices) {
+            *zi = x[i];
+        }
+    }
+    fn jacobian(&self, _x: &DVector<f64>, h: &mut DMatrix<f64>) {
+        for (row, &i) in self.indices.iter().enumerate() {
+            h[(row, i)] = 1.0;
+        }
+    }
+}
+
+/// Linear measurement `z = H x` with a general constant `H` (`m × n`).
+/// Declares [`MeasurementStructure::Dense`]. Built from a selection it gives
+/// the same filter as [`SelectionMeasurement`] through the general code path,
+/// which the tests use.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearMeasurement {
+    h: DMatrix<f64>,
+}
+
+impl LinearMeasurement {
+    /// `z = H x`.
+    pub fn new(h: DMatrix<f64>) -> Self {
+        Self { h }
+    }
+
+    /// The dense matrix of a selection of `indices` out of `state_dim`.
+    pub fn from_selection(state_dim: usize, indices: &[usize]) -> Self {
+        let mut h = DMatrix::zeros(indices.len(), state_dim);
+        for (row, &i) in indices.iter().enumerate() {
+            h[(row, i)] = 1.0;
+        }
+        Self { h }
+    }
+
+    /// The matrix `H`.
+    pub fn matrix(&self) -> &DMatrix<f64> {
+        &self.h
+    }
+}
+
+impl MeasurementModel for LinearMeasurement {
+    fn state_dim(&self) -> usize {
+        self.h.ncols()
+    }
+    fn measurement_dim(&self) -> usize {
+        self.h.nrows()
+    }
+    fn structure(&self) -> MeasurementStructure {
+        MeasurementStructure::Dense
+    }
+    fn predict(&self, x: &DVector<f64>, z: &mut DVector<f64>) {
+        z.gemv(1.0, &self.h, x, 0.0);
+    }
+    fn jacobian(&self, _x: &DVector<f64>, h: &mut DMatrix<f64>) {
+        h.copy_from(&self.h);
+    }
+}

@@ -1,0 +1,277 @@
+//! Standard sample problems, shared by the tests, the benches and the
+//! filterpy cross-check: a bilinear process model with a low-rank Jacobian
+//! correction shaped like the paper's contact term, and seeded random
+//! problems of any size.
+
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::{FilterSetup, JacobianStructure, ProcessModel};
+
+/// One bilinear term `g · a · x[i] · x[j]` of a [`BilinearProcess`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Coupling {
+    /// Direction `g` (length `n`).
+    pub direction: DVector<f64>,
+    /// Scalar gain `a`.
+    pub gain: f64,
+    /// First factor's index `i`.
+    pub i: usize,
+    /// Second factor's index `j`.
+    pub j: usize,
+}
+
+/// How a [`BilinearProcess`] declares its Jacobian; both give the same
+/// matrix, through different back-end code paths.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JacobianForm {
+    /// [`JacobianStructure::Dense`]: the model fills `F₀ + ΔF` every step.
+    Dense,
+    /// [`JacobianStructure::BasePlusColumns`]: `F₀` once, the `2 c`
+    /// correction columns every step.
+    BasePlusColumns,
+}
+
+/// `f(x) = F₀ x + Σ_c g_c a_c x[i_c] x[j_c]`, whose Jacobian
+/// `F₀ + Σ_c g_c a_c (x[j_c] e_{i_c}ᵀ + x[i_c] e_{j_c}ᵀ)` has the structure of
+/// the paper's eq. (20): a constant base plus a correction in a few columns
+/// (`y₅ k_s` and `x₅ μ` terms touch the columns of `y₅, x₅, k_s, μ`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BilinearProcess {
+    f0: DMatrix<f64>,
+    couplings: Vec<Coupling>,
+    form: JacobianForm,
+}
+
+impl BilinearProcess {
+    /// The model with base `f0` (`n × n`) and the given couplings.
+    pub fn new(f0: DMatrix<f64>, couplings: Vec<Coupling>, form: JacobianForm) -> Self {
+        Self {
+            f0,
+            couplings,
+            form,
+        }
+    }
+
+    /// The same model, declaring its Jacobian as `form`.
+    pub fn with_form(&self, form: JacobianForm) -> Self {
+        Self {
+            form,
+            ..self.clone()
+        }
+    }
+
+    /// The base matrix `F₀`.
+    pub fn base(&self) -> &DMatrix<f64> {
+        &self.f0
+    }
+
+    /// The couplings.
+    pub fn couplings(&self) -> &[Coupling] {
+        &self.couplings
+    }
+
+    /// `f(x)`.
+    pub fn eval(&self, x: &DVector<f64>) -> DVector<f64> {
+        let mut out = DVector::zeros(x.len());
+        self.eval_into(x, &mut out);
+        out
+    }
+
+    fn eval_into(&self, x: &DVector<f64>, out: &mut DVector<f64>) {
+        out.gemv(1.0, &self.f0, x, 0.0);
+        for c in &self.couplings {
+            out.axpy(c.gain * x[c.i] * x[c.j], &c.direction, 1.0);
+        }
+    }
+
+    /// The full Jacobian `∂f/∂x` at `x`.
+    pub fn dense_jacobian(&self, x: &DVector<f64>) -> DMatrix<f64> {
+        let mut f = self.f0.clone();
+        for c in &self.couplings {
+            let mut col = f.column_mut(c.i);
+            col.axpy(c.gain * x[c.j], &c.direction, 1.0);
+            let mut col = f.column_mut(c.j);
+            col.axpy(c.gain * x[c.i], &c.direction, 1.0);
+        }
+        f
+    }
+}
+
+impl ProcessModel for BilinearProcess {
+    fn state_dim(&self) -> usize {
+        self.f0.nrows()
+    }
+
+    fn jacobian_structure(&self) -> JacobianStructure {
+        match self.form {
+            JacobianForm::Dense => JacobianStructure::Dense,
+            JacobianForm::BasePlusColumns => JacobianStructure::BasePlusColumns {
+                base: self.f0.clone(),
+                columns: self.couplings.iter().flat_map(|c| [c.i, c.j]).collect(),
+            },
+        }
+    }
+
+    fn propagate(&mut self, _step: u64, x: &DVector<f64>, x_next: &mut DVector<f64>) {
+        self.eval_into(x, x_next);
+    }
+
+    fn jacobian(&mut self, _step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
+        match self.form {
+            JacobianForm::Dense => values.copy_from(&self.dense_jacobian(x)),
+            JacobianForm::BasePlusColumns => {
+                for (k, c) in self.couplings.iter().enumerate() {
+                    values
+                        .column_mut(2 * k)
+                        .axpy(c.gain * x[c.j], &c.direction, 0.0);
+                    values
+                        .column_mut(2 * k + 1)
+                        .axpy(c.gain * x[c.i], &c.direction, 0.0);
+                }
+            }
+        }
+    }
+}
+
+/// A seeded random filter problem: process, measured indices and setup.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RandomProblem {
+    /// The process model.
+    pub process: BilinearProcess,
+    /// Zero-based measured state indices (`H` selects them).
+    pub measured: Vec<usize>,
+    /// Initial estimate and noise covariances.
+    pub setup: FilterSetup,
+}
+
+/// State size of a paper-style augmented state for a mesh of `elements`
+/// beam elements: 4 DOFs per node, positions and velocities, plus `k_s` and
+/// `μ`: `2 · 4 · (elements + 1) + 2` (74 for the paper's 8 elements).
+pub fn mesh_state_dim(elements: usize) -> usize {
+    2 * 4 * (elements + 1) + 2
+}
+
+fn normal_matrix(rng: &mut ChaCha8Rng, r: usize, c: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| rng.sample::<f64, _>(StandardNormal))
+}
+
+fn spd(rng: &mut ChaCha8Rng, n: usize, scale: f64, floor: f64) -> DMatrix<f64> {
+    let a = normal_matrix(rng, n, n);
+    let mut s = (&a * a.transpose()) * (scale / n as f64);
+    for i in 0..n {
+        s[(i, i)] += floor;
+    }
+    crate::validate::symmetrised(&s)
+}
+
+/// A random problem of size `n`:
+///
+/// - `F₀ = 0.9 G / √n` with `G` standard normal (spectral radius about 0.9);
+/// - one coupling per pair in `couplings`, with direction `N(0, 1/n)` and
+///   gain `coupling_gain`;
+/// - `P₀ = A Aᵀ / n + 0.5 I`, `Q = 0.01 (B Bᵀ / n + I)`,
+///   `R = 0.1 (C Cᵀ / m + I)` (all SPD, fully dense);
+/// - `x̂₀` standard normal.
+///
+/// Same `seed`, same problem (ChaCha8).
+pub fn random_problem(
+    n: usize,
+    measured: Vec<usize>,
+    couplings: &[(usize, usize)],
+    coupling_gain: f64,
+    form: JacobianForm,
+    seed: u64,
+) -> RandomProblem {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let f0 = normal_matrix(&mut rng, n, n) * (0.9 / (n as f64).sqrt());
+    let couplings = couplings
+        .iter()
+        .map(|&(i, j)| Coupling {
+            direction: DVector::from_fn(n, |_, _| {
+                rng.sample::<f64, _>(StandardNormal) / (n as f64).sqrt()
+            }),
+            gain: coupling_gain,
+            i,
+            j,
+        })
+        .collect();
+    let m = measured.len();
+    let p0 = spd(&mut rng, n, 1.0, 0.5);
+    let q = spd(&mut rng, n, 0.01, 0.01);
+    let r = spd(&mut rng, m, 0.1, 0.1);
+    let x0 = DVector::from_fn(n, |_, _| rng.sample::<f64, _>(StandardNormal));
+    RandomProblem {
+        process: BilinearProcess::new(f0, couplings, form),
+        measured,
+        setup: FilterSetup { x0, p0, q, r },
+    }
+}
+
+/// A random problem shaped like the paper's estimator for a mesh of
+/// `elements` elements ([`mesh_state_dim`] states): sensors at `y, x` of
+/// nodes 2 and `elements` (one-based; the paper's nodes 2 and 8), and two
+/// couplings `y_c · k_s`, `x_c · μ` at the middle node `c` (node 5 for 8
+/// elements), so the Jacobian correction touches 4 columns and has rank 2.
+/// For 8 elements the measured indices are `[4, 5, 28, 29]` and the
+/// correction columns `[16, 72, 17, 73]`, as in eqs. (22) and (32).
+pub fn mesh_sized_problem(elements: usize, form: JacobianForm, seed: u64) -> RandomProblem {
+    assert!(elements >= 2, "a mesh needs at least 2 elements");
+    let n = mesh_state_dim(elements);
+    let last = 4 * (elements - 1);
+    let c = 4 * (elements / 2);
+    random_problem(
+        n,
+        vec![4, 5, last, last + 1],
+        &[(c, n - 2), (c + 1, n - 1)],
+        0.3,
+        form,
+        seed,
+    )
+}
+
+/// Simulates `steps` steps of the problem's own model with Gaussian noise
+/// (`q_k ~ N(0, Q)`, `r_k ~ N(0, R)`) from a truth drawn as `x̂₀` plus
+/// `N(0, P₀)`. Returns the truths `x_1 … x_steps` and the measurements
+/// `z_1 … z_steps`.
+pub fn simulate(
+    problem: &RandomProblem,
+    steps: usize,
+    seed: u64,
+) -> (Vec<DVector<f64>>, Vec<Vec<f64>>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = problem.setup.x0.len();
+    let m = problem.measured.len();
+    let chol = |a: &DMatrix<f64>| {
+        nalgebra::Cholesky::new(a.clone())
+            .expect("sample covariances are SPD")
+            .l()
+    };
+    let (lp, lq, lr) = (
+        chol(&problem.setup.p0),
+        chol(&problem.setup.q),
+        chol(&problem.setup.r),
+    );
+    let mut draw = |l: &DMatrix<f64>, k: usize| {
+        l * DVector::from_fn(k, |_, _| rng.sample::<f64, _>(StandardNormal))
+    };
+    let mut x = &problem.setup.x0 + draw(&lp, n);
+    let mut truths = Vec::with_capacity(steps);
+    let mut zs = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        x = problem.process.eval(&x) + draw(&lq, n);
+        let noise = draw(&lr, m);
+        zs.push(
+            problem
+                .measured
+                .iter()
+                .enumerate()
+                .map(|(a, &i)| x[i] + noise[a])
+                .collect(),
+        );
+        truths.push(x.clone());
+    }
+    (truths, zs)
+}
