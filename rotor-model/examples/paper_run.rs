@@ -32,8 +32,15 @@ fn main() -> anyhow::Result<()> {
     cfg.contacts[0].friction = mu;
     cfg.contacts[0].stiffness_factor = ks;
     let rotor = Rotor::new(cfg)?;
-    let mut sim = TruthIntegrator::new(&rotor, TruthSettings { step, initial, ..Default::default() })?;
-    println!("modal: {}", sim.is_modal());
+    let mut sim = TruthIntegrator::new(
+        &rotor,
+        TruthSettings {
+            step,
+            initial,
+            ..Default::default()
+        },
+    )?;
+    println!("linear blocks: {}", sim.linear_blocks());
     let t0 = std::time::Instant::now();
     let mut out = Vec::new();
     for i in 1..=5000 {
@@ -42,18 +49,31 @@ fn main() -> anyhow::Result<()> {
         out.push((sim.time(), f.radial, f.fy.hypot(f.fx), sim.whirl_angle(), sim.phi()));
     }
     let wall = t0.elapsed().as_secs_f64();
-    println!("5 s in {wall:.3} s wall; first contact {:?}; contact steps {:?}", sim.first_contact_time(), sim.contact_steps());
+    println!(
+        "5 s in {wall:.3} s wall; first contact {:?}; contact steps {:?}",
+        sim.first_contact_time(),
+        sim.contact_steps()
+    );
     let last: Vec<_> = out.iter().filter(|o| o.0 > 4.0).collect();
     let whirl_rate = (last.last().unwrap().3 - last[0].3) / (last.last().unwrap().0 - last[0].0);
     let omega = rotor.config().speed.omega(5.0);
     let frac = last.iter().filter(|o| o.2 > 0.0).count() as f64 / last.len() as f64;
     let meanf = last.iter().map(|o| o.2).sum::<f64>() / last.len() as f64;
     let maxf = last.iter().map(|o| o.2).fold(0.0, f64::max);
-    println!("last second: whirl rate {whirl_rate:.2} rad/s (Ω = {omega:.2}); contact fraction {frac:.3}; mean |F| {meanf:.0} N; max |F| {maxf:.0} N");
+    println!(
+        "last second: whirl rate {whirl_rate:.2} rad/s (Ω = {omega:.2}); contact fraction {frac:.3}; mean |F| {meanf:.0} N; max |F| {maxf:.0} N"
+    );
     let maxd = out.iter().map(|o| o.1).fold(0.0, f64::max);
     println!("max d5 {:.3} mm", maxd * 1e3);
     for o in out.iter().step_by(250) {
-        println!("t {:.3} d5 {:.3} mm |F| {:.0} N phi* {:.1} phi {:.1}", o.0, o.1 * 1e3, o.2, o.3, o.4);
+        println!(
+            "t {:.3} d5 {:.3} mm |F| {:.0} N phi* {:.1} phi {:.1}",
+            o.0,
+            o.1 * 1e3,
+            o.2,
+            o.3,
+            o.4
+        );
     }
     Ok(())
 }

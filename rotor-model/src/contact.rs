@@ -162,7 +162,12 @@ mod tests {
             (-1.7e-3, 0.3e-3, 2.5, 0.5),
             (0.1e-3, -1.9e-3, 0.7, 0.05),
         ] {
-            let m = NodeMotion { y, x, vy: 0.01, vx: -0.02 };
+            let m = NodeMotion {
+                y,
+                x,
+                vy: 0.01,
+                vx: -0.02,
+            };
             let f = contact_force(&p, m, 100.0, ks, mu);
             assert!(f.in_contact);
             let jac = contact_jacobian(p.clearance, y, x, ks, mu, f.gamma, true);
@@ -172,7 +177,11 @@ mod tests {
                 let eval = |delta: f64| {
                     let mut zz = z;
                     zz[col] += delta;
-                    let mm = NodeMotion { y: zz[0], x: zz[1], ..m };
+                    let mm = NodeMotion {
+                        y: zz[0],
+                        x: zz[1],
+                        ..m
+                    };
                     // frozen Γ: evaluate eq. (7) with the same sign
                     let d = zz[0].hypot(zz[1]);
                     let s = zz[2] * STIFFNESS_SCALE * (d - p.clearance) / d;
@@ -222,7 +231,12 @@ mod tests {
         for r in 0..2 {
             for c in 0..4 {
                 let tol = 1e-12 * paper[r][c].abs().max(1.0);
-                assert!((ours[r][c] - paper[r][c]).abs() <= tol, "({r},{c}) {} vs {}", ours[r][c], paper[r][c]);
+                assert!(
+                    (ours[r][c] - paper[r][c]).abs() <= tol,
+                    "({r},{c}) {} vs {}",
+                    ours[r][c],
+                    paper[r][c]
+                );
             }
         }
     }
@@ -231,9 +245,20 @@ mod tests {
     fn no_force_inside_clearance() {
         let p = plane();
         for k in 0..100 {
-            let a = k as f64 * 0.0628;
+            let a = k as f64 * 0.0629;
             let r = p.clearance * (k as f64 / 100.0);
-            let f = contact_force(&p, NodeMotion { y: r * a.sin(), x: r * a.cos(), vy: 1.0, vx: 1.0 }, 200.0, 1.0, 0.5);
+            let f = contact_force(
+                &p,
+                NodeMotion {
+                    y: r * a.sin(),
+                    x: r * a.cos(),
+                    vy: 1.0,
+                    vx: 1.0,
+                },
+                200.0,
+                1.0,
+                0.5,
+            );
             assert!(!f.in_contact);
             assert_eq!((f.fy, f.fx, f.normal), (0.0, 0.0, 0.0));
         }
@@ -246,7 +271,12 @@ mod tests {
             let a = k as f64 * std::f64::consts::PI / 18.0;
             let pen = 0.2e-3;
             let r = p.clearance + pen;
-            let m = NodeMotion { y: r * a.sin(), x: r * a.cos(), vy: 0.0, vx: 0.0 };
+            let m = NodeMotion {
+                y: r * a.sin(),
+                x: r * a.cos(),
+                vy: 0.0,
+                vx: 0.0,
+            };
             // no friction: purely radial, pointing inward
             let f0 = contact_force(&p, m, 100.0, 1.0, 0.0);
             let radial = (f0.fy * m.y + f0.fx * m.x) / r;
@@ -273,7 +303,7 @@ mod tests {
         for &omega in &[200.0, -200.0, 0.0] {
             for &whirl in &[3.0, -3.0] {
                 for k in 0..12 {
-                    let a = k as f64 * 0.5236 + 0.1;
+                    let a = k as f64 * std::f64::consts::FRAC_PI_6 + 0.1;
                     let (y, x) = (r * a.sin(), r * a.cos());
                     // node moving along the orbit with angular rate `whirl`
                     let (vy, vx) = (whirl * x, -whirl * y);
@@ -304,7 +334,12 @@ mod tests {
 
     #[test]
     fn literal_form_is_the_paper_eq_8() {
-        let m = NodeMotion { y: 1e-3, x: 2e-3, vy: 0.3, vx: -0.1 };
+        let m = NodeMotion {
+            y: 1e-3,
+            x: 2e-3,
+            vy: 0.3,
+            vx: -0.1,
+        };
         let d = (m.y * m.y + m.x * m.x).sqrt();
         let lit = slip_velocity(SlipVelocity::Literal, m, 10.0, 0.2);
         assert!((lit - (-(m.y * m.vx + m.x * m.vy) / d + 2.0)).abs() < 1e-15);

@@ -59,7 +59,11 @@ pub fn discretize_polynomial(
     // exponential's rounding is relative to the whole matrix, and the top
     // row is linear in B.
     let (a_norm, b_norm) = (a.abs().column_sum().max(), b.abs().column_sum().max());
-    let sigma = if b_norm > 0.0 && a_norm > 0.0 { a_norm / b_norm } else { 1.0 };
+    let sigma = if b_norm > 0.0 && a_norm > 0.0 {
+        a_norm / b_norm
+    } else {
+        1.0
+    };
     let mut big = DMatrix::zeros(size, size);
     big.view_mut((0, 0), (n, n)).copy_from(&(a * h));
     big.view_mut((0, n), (n, m)).copy_from(&(b * (h * sigma)));
@@ -69,7 +73,16 @@ pub fn discretize_polynomial(
             big[(r + i, r + m + i)] = 1.0;
         }
     }
-    let e = big.exp();
+    // Balancing D⁻¹ X D (powers of two, exact) lowers the norm of this badly
+    // scaled matrix (displacements, velocities and rotations in one state),
+    // and with it the exponential's rounding: e^X = D e^(D⁻¹XD) D⁻¹.
+    let d = balance(&mut big);
+    let mut e = big.exp();
+    for i in 0..size {
+        for j in 0..size {
+            e[(i, j)] *= d[i] / d[j];
+        }
+    }
     if e.iter().any(|v| !v.is_finite()) {
         return Err(ModelError::Numerical(format!(
             "matrix exponential of the {size}×{size} block matrix is not finite (step {h} s)"
@@ -80,6 +93,54 @@ pub fn discretize_polynomial(
         .map(|j| e.view((0, n + j * m), (n, m)).into_owned() * (h.powi(j as i32) / sigma))
         .collect();
     Ok((phi, gammas))
+}
+
+/// Diagonal balancing in the manner of LAPACK's gebal (scaling only): scales
+/// row i by 1/d_i and column i by d_i, powers of two, until the off-diagonal
+/// row and column norms are within a factor of two. Returns d.
+fn balance(x: &mut DMatrix<f64>) -> Vec<f64> {
+    let n = x.nrows();
+    let mut d = vec![1.0; n];
+    for _sweep in 0..100 {
+        let mut done = true;
+        for i in 0..n {
+            let (mut c, mut r) = (0.0, 0.0);
+            for j in 0..n {
+                if j != i {
+                    c += x[(j, i)].abs();
+                    r += x[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let mut f = 1.0;
+            let s = c + r;
+            let (mut cc, mut rr) = (c, r);
+            while cc < rr / 2.0 {
+                f *= 2.0;
+                cc *= 2.0;
+                rr /= 2.0;
+            }
+            while cc > rr * 2.0 {
+                f /= 2.0;
+                cc /= 2.0;
+                rr *= 2.0;
+            }
+            if cc + rr < 0.95 * s {
+                done = false;
+                d[i] *= f;
+                for j in 0..n {
+                    x[(j, i)] *= f;
+                    x[(i, j)] /= f;
+                }
+            }
+        }
+        if done {
+            break;
+        }
+    }
+    d
 }
 
 impl Rotor {
@@ -114,7 +175,11 @@ mod tests {
         let g2 = (e - 1.0 - a * h - (a * h).powi(2) / 2.0) / a.powi(3);
         let g3 = (e - 1.0 - a * h - (a * h).powi(2) / 2.0 - (a * h).powi(3) / 6.0) / a.powi(4);
         for (j, want) in [g0, g1, g2, g3].into_iter().enumerate() {
-            assert!((g[j][(0, 0)] - want).abs() <= 1e-13 * want.abs(), "Γ_{j}: {} vs {want}", g[j][(0, 0)]);
+            assert!(
+                (g[j][(0, 0)] - want).abs() <= 1e-13 * want.abs(),
+                "Γ_{j}: {} vs {want}",
+                g[j][(0, 0)]
+            );
         }
     }
 

@@ -20,7 +20,7 @@ pub use config::{
 pub use contact::{ContactForce, NodeMotion};
 pub use discretize::{Discrete, discretize_polynomial};
 pub use error::ModelError;
-pub use linear::{LinearMethod, MODAL_TOLERANCE};
+pub use linear::LinearMethod;
 pub use model::{InputLayout, Rotor};
 pub use presets::Table1Reading;
 pub use truth::{InitialCondition, TruthIntegrator, TruthSettings, TruthState, TruthStats};

@@ -225,14 +225,9 @@ impl Rotor {
 
     /// Static deflection under gravity alone, K d = f_g (no contact).
     pub fn static_deflection(&self) -> Result<DVector<f64>, ModelError> {
-        let chol = self
-            .asm
-            .k
-            .clone()
-            .cholesky()
-            .ok_or(ModelError::NotPositiveDefinite {
-                what: "stiffness matrix K (is the rotor supported?)",
-            })?;
+        let chol = self.asm.k.clone().cholesky().ok_or(ModelError::NotPositiveDefinite {
+            what: "stiffness matrix K (is the rotor supported?)",
+        })?;
         Ok(chol.solve(&self.asm.gravity))
     }
 

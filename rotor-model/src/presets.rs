@@ -215,6 +215,8 @@ impl JeffcottParams {
 /// of two elements on two flexible bearings (nodes 1 and 3). The shaft's
 /// density is 10⁻⁶ of the disk's mass per metre so that the analytic
 /// single-degree-of-freedom answers of [`JeffcottParams`] hold to about 1e-6.
+/// Mass-proportional damping β = 20 1/s (c = β m on the disk) lets transients
+/// decay within a fraction of a second.
 pub fn jeffcott(p: JeffcottParams) -> RotorConfig {
     let radius: f64 = 0.02;
     let area = PI * radius * radius;
@@ -240,7 +242,8 @@ pub fn jeffcott(p: JeffcottParams) -> RotorConfig {
             mass: p.disk_mass,
             diametral_inertia: 0.0,
         }],
-        rayleigh: Rayleigh { alpha: 0.0, beta: 0.0 },
+        // mass-proportional damping on the disk: c = β m, ζ ≈ β/(2ω) ≈ 0.09
+        rayleigh: Rayleigh { alpha: 0.0, beta: 20.0 },
         unbalance: vec![Unbalance {
             node: 2,
             mass: 0.01,

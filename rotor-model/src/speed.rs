@@ -86,7 +86,9 @@ mod tests {
 
     fn trapezoid(p: &SpeedProfile, t: f64, n: usize) -> f64 {
         let h = t / n as f64;
-        (0..n).map(|k| 0.5 * h * (p.omega(k as f64 * h) + p.omega((k + 1) as f64 * h))).sum()
+        (0..n)
+            .map(|k| 0.5 * h * (p.omega(k as f64 * h) + p.omega((k + 1) as f64 * h)))
+            .sum()
     }
 
     #[test]
@@ -98,7 +100,11 @@ mod tests {
             assert!((tau * p.omega_dot(t) + p.omega(t) - wf).abs() < 1e-12 * wf);
             // φ matches a fine quadrature of Ω
             let q = trapezoid(&p, t, 200_000);
-            assert!((p.phi(t) - q).abs() <= 1e-8 * q.abs().max(1.0), "{t}: {} vs {q}", p.phi(t));
+            assert!(
+                (p.phi(t) - q).abs() <= 1e-8 * q.abs().max(1.0),
+                "{t}: {} vs {q}",
+                p.phi(t)
+            );
         }
         assert_eq!(p.omega(0.0), 0.0);
         assert_eq!(p.phi(0.0), 0.0);

@@ -55,7 +55,7 @@ pub struct TruthSettings {
     pub initial: InitialCondition,
     /// Start time t0 in s (default: 0). The speed profile's time is t − t0.
     pub start_time: f64,
-    /// Representation of the linear part (default: auto, modal if exact).
+    /// Representation of the linear part (default: blocked by plane).
     pub linear: LinearMethod,
 }
 
@@ -65,7 +65,7 @@ impl Default for TruthSettings {
             step: 1e-5,
             initial: InitialCondition::Rest,
             start_time: 0.0,
-            linear: LinearMethod::Auto,
+            linear: LinearMethod::Blocked,
         }
     }
 }
@@ -97,7 +97,7 @@ impl TruthSettings {
 pub struct TruthState {
     /// Sub-steps taken since t0.
     pub k: u64,
-    /// Internal coordinates (physical η, or modal q).
+    /// Internal coordinates: η permuted plane by plane.
     pub coords: Vec<f64>,
     /// φ at the current grid point (rad).
     pub phi: f64,
@@ -133,10 +133,9 @@ pub struct TruthIntegrator {
     state: TruthState,
     q: DVector<f64>,
     scratch: DVector<f64>,
-    /// Row-major rows of U for the probed coordinates (modal only), per
-    /// contact plane [y, x, vy, vx], then the monitor node [y, x].
-    probes: Vec<f64>,
-    probe_index: Vec<usize>,
+    /// Internal positions of the probed coordinates: per contact plane
+    /// [y, x, vy, vx], then the monitor node [y, x].
+    probes: Vec<usize>,
     monitor: usize,
     unbalance_cols: Vec<usize>,
     u0: Vec<f64>,
@@ -150,14 +149,7 @@ impl TruthIntegrator {
         let layout = rotor.input_layout().clone();
         let unbalance_cols: Vec<usize> = layout.unbalance.iter().flat_map(|r| r.clone()).collect();
         let (phi, gammas) = discretize_polynomial(rotor.state_matrix(), rotor.input_matrix(), settings.step, 3)?;
-        let linear = Linear::new(
-            rotor.state_matrix(),
-            phi,
-            &gammas,
-            &unbalance_cols,
-            settings.step,
-            settings.linear,
-        )?;
+        let linear = Linear::new(rotor.state_matrix(), &phi, &gammas, &unbalance_cols, settings.linear)?;
         let cfg = rotor.config();
         let monitor = cfg
             .contacts
@@ -171,12 +163,7 @@ impl TruthIntegrator {
             probe_index.extend([dof_y(c.node), dof_x(c.node), n + dof_y(c.node), n + dof_x(c.node)]);
         }
         probe_index.extend([dof_y(monitor), dof_x(monitor)]);
-        let mut probes = Vec::new();
-        if let Linear::Modal(m) = &linear {
-            for &i in &probe_index {
-                probes.extend(m.u.row(i).iter());
-            }
-        }
+        let probes = probe_index.iter().map(|&i| linear.position(i)).collect();
         let n_states = rotor.n_states();
         let mut me = Self {
             rotor: rotor.clone(),
@@ -200,7 +187,6 @@ impl TruthIntegrator {
             q: DVector::zeros(n_states),
             scratch: DVector::zeros(n_states),
             probes,
-            probe_index,
             monitor,
         };
         me.reset()?;
@@ -245,9 +231,10 @@ impl TruthIntegrator {
         &self.settings
     }
 
-    /// True if the linear part runs in modal coordinates.
-    pub fn is_modal(&self) -> bool {
-        self.linear.is_modal()
+    /// Number of decoupled blocks the linear step runs on (2 for a rotor
+    /// without plane coupling with [`LinearMethod::Blocked`]).
+    pub fn linear_blocks(&self) -> usize {
+        self.linear.n_blocks()
     }
 
     /// Current time t0 + k h.
@@ -318,7 +305,11 @@ impl TruthIntegrator {
     pub fn set_contact_parameters(&mut self, plane: usize, k_s: f64, mu: f64) -> Result<(), ModelError> {
         let n = self.state.contact_params.len();
         if plane >= n {
-            return Err(ModelError::bad("plane", plane, format!("a contact plane index in 0..{n}")));
+            return Err(ModelError::bad(
+                "plane",
+                plane,
+                format!("a contact plane index in 0..{n}"),
+            ));
         }
         crate::config::non_negative("stiffness_factor", k_s)?;
         crate::config::non_negative("friction", mu)?;
@@ -340,10 +331,10 @@ impl TruthIntegrator {
     pub fn node_motion(&self, node: usize) -> NodeMotion {
         let n = self.rotor.n_dof();
         NodeMotion {
-            y: self.linear.coordinate(&self.q, dof_y(node)),
-            x: self.linear.coordinate(&self.q, dof_x(node)),
-            vy: self.linear.coordinate(&self.q, n + dof_y(node)),
-            vx: self.linear.coordinate(&self.q, n + dof_x(node)),
+            y: self.q[self.linear.position(dof_y(node))],
+            x: self.q[self.linear.position(dof_x(node))],
+            vy: self.q[self.linear.position(n + dof_y(node))],
+            vx: self.q[self.linear.position(n + dof_x(node))],
         }
     }
 
@@ -438,13 +429,7 @@ impl TruthIntegrator {
     }
 
     fn probe(&self, p: usize) -> f64 {
-        if self.probes.is_empty() {
-            self.q[self.probe_index[p]]
-        } else {
-            let n = self.q.len();
-            let row = &self.probes[p * n..(p + 1) * n];
-            row.iter().zip(self.q.as_slice()).map(|(a, b)| a * b).sum()
-        }
+        self.q[self.probes[p]]
     }
 
     fn monitor_yx(&self) -> (f64, f64) {
@@ -463,7 +448,14 @@ impl TruthIntegrator {
             None => {
                 let p = self.profile();
                 let t1 = self.profile_time(k + 1);
-                (p.omega(t_rel), p.omega(t1), p.omega_dot(t_rel), p.omega_dot(t1), self.state.phi, p.phi(t1))
+                (
+                    p.omega(t_rel),
+                    p.omega(t1),
+                    p.omega_dot(t_rel),
+                    p.omega_dot(t1),
+                    self.state.phi,
+                    p.phi(t1),
+                )
             }
         };
         self.u0.iter_mut().for_each(|v| *v = 0.0);

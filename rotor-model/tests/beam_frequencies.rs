@@ -1,0 +1,109 @@
+//! Natural frequencies of beams with analytic answers.
+
+use std::f64::consts::PI;
+
+use rotor_model::{Rotor, fe, modal, presets};
+
+/// ω_n = (nπ/L)² √(EJ/ρΣ) for a uniform pinned–pinned beam.
+fn analytic(n: usize) -> f64 {
+    let cfg = presets::uniform_beam(1, 1.0, 0.02);
+    let e = &cfg.elements[0];
+    (n as f64 * PI / 1.0).powi(2) * (e.youngs_modulus * e.second_moment / (e.density * e.area)).sqrt()
+}
+
+/// Pinned ends as exact constraints (y and x of the end nodes), one plane's
+/// frequencies (each appears twice, once per plane).
+fn pinned_frequencies(n_el: usize) -> Vec<f64> {
+    let r = Rotor::new(presets::uniform_beam(n_el, 1.0, 0.02)).unwrap();
+    let last = n_el + 1;
+    let fixed = [fe::dof_y(1), fe::dof_x(1), fe::dof_y(last), fe::dof_x(last)];
+    let w = modal::natural_frequencies_constrained(r.mass(), r.stiffness(), &fixed).unwrap();
+    w.chunks(2)
+        .map(|p| {
+            assert!((p[0] - p[1]).abs() <= 1e-9 * p[1], "planes differ: {p:?}");
+            p[0]
+        })
+        .collect()
+}
+
+/// Cubic Hermite elements with the consistent mass matrix converge from
+/// above with an eigenvalue error O(h⁴), so the frequency error also falls
+/// by 2⁴ = 16 per halving of the element length.
+#[test]
+fn pinned_pinned_frequencies_converge_at_fourth_order() {
+    for mode in 1..=3 {
+        let want = analytic(mode);
+        let errs: Vec<f64> = [4usize, 8, 16, 32]
+            .iter()
+            .map(|&n| {
+                let w = pinned_frequencies(n)[mode - 1];
+                assert!(w > want, "consistent mass converges from above: {w} < {want}");
+                (w - want) / want
+            })
+            .collect();
+        for pair in errs.windows(2) {
+            let order = (pair[0] / pair[1]).log2();
+            assert!(
+                (3.8..=4.2).contains(&order),
+                "mode {mode}: errors {errs:?}, order {order}"
+            );
+        }
+        println!(
+            "mode {mode}: relative errors at 4, 8, 16, 32 elements {:?}",
+            errs.iter().map(|e| format!("{e:.2e}")).collect::<Vec<_>>()
+        );
+    }
+}
+
+/// The simulated preset uses penalty bearings; its frequencies agree with the
+/// exact constraints.
+#[test]
+fn penalty_preset_matches_constraints() {
+    let r = Rotor::new(presets::pinned_pinned_beam(16)).unwrap();
+    let w = r.natural_frequencies().unwrap();
+    let exact = pinned_frequencies(16);
+    for m in 0..3 {
+        let rel = (w[2 * m] - exact[m]).abs() / exact[m];
+        assert!(rel < 1e-5, "mode {}: {} vs {} ({rel:.1e})", m + 1, w[2 * m], exact[m]);
+    }
+}
+
+/// Jeffcott rotor: √(k_eff/m) with the midspan stiffness 48EJ/L³ in series
+/// with the two bearings. The shaft's mass is 10⁻⁶ of the disk's.
+#[test]
+fn jeffcott_natural_frequency() {
+    let p = presets::JeffcottParams::standard();
+    let r = Rotor::new(presets::jeffcott(p)).unwrap();
+    let w = r.natural_frequencies().unwrap();
+    let want = p.natural_frequency();
+    for &wi in &w[..2] {
+        assert!((wi - want).abs() < 2e-6 * want, "{wi} vs {want}");
+    }
+}
+
+/// Section 4 quotes "lowest eigenfrequency 23.71 [1/s]". This prints the
+/// project's first mode in both readings of Table 1 next to it. The project
+/// reads E as 190 GPa (steel): 162.45 rad/s = 25.86 Hz. Neither reading gives
+/// 23.71 in rad/s or in Hz; the nearest is the steel reading in Hz (25.86 Hz,
+/// 9 % above), so the project takes "[1/s]" to mean Hz of a slightly
+/// different model (docs/reading.md).
+#[test]
+fn paper_first_eigenfrequency_next_to_section_4() {
+    let steel = Rotor::new(presets::paper()).unwrap().natural_frequencies().unwrap()[0];
+    let printed = Rotor::new(presets::paper_table1())
+        .unwrap()
+        .natural_frequencies()
+        .unwrap()[0];
+    println!("Section 4: lowest eigenfrequency 23.71 [1/s]");
+    println!(
+        "  E = 190 GPa (adopted): {steel:.2} rad/s = {:.2} Hz",
+        steel / (2.0 * PI)
+    );
+    println!(
+        "  E = 1.9 GPa (as printed): {printed:.2} rad/s = {:.3} Hz",
+        printed / (2.0 * PI)
+    );
+    // both planes give the same frequency; values of READING.md
+    assert!((steel - 162.45).abs() < 0.01, "{steel}");
+    assert!((printed - 16.42).abs() < 0.01, "{printed}");
+}
