@@ -1,1 +1,80 @@
-fn main() {}
+//! Truth-integrator benchmarks: the paper's 5 s run-up at the default 10 µs
+//! step (500,000 sub-steps, 72 states, rub from 0.66 s), plane-blocked
+//! against the full n×n product, and one sub-step on finer meshes.
+//!
+//! `cargo bench -p rotor-model --bench truth`
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use rotor_model::{LinearMethod, Rotor, TruthIntegrator, TruthSettings, presets};
+
+fn paper_run(c: &mut Criterion) {
+    let rotor = Rotor::new(presets::paper()).unwrap();
+    let mut g = c.benchmark_group("truth_paper_5s_10us");
+    g.sample_size(10);
+    for method in [LinearMethod::Blocked, LinearMethod::Full] {
+        g.bench_function(BenchmarkId::from_parameter(format!("{method:?}")), |b| {
+            b.iter(|| {
+                let mut sim = TruthIntegrator::new(
+                    &rotor,
+                    TruthSettings {
+                        linear: method,
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                sim.advance_to(5.0);
+                assert_eq!(sim.steps(), 500_000);
+                sim.contact_steps()[0]
+            })
+        });
+    }
+    g.finish();
+}
+
+/// The paper rotor refined: the same shaft cut into 8·r elements.
+fn refined_paper(refine: usize) -> Rotor {
+    let mut cfg = presets::paper();
+    cfg.elements = cfg
+        .elements
+        .iter()
+        .flat_map(|e| {
+            let mut f = e.clone();
+            f.length /= refine as f64;
+            std::iter::repeat_n(f, refine)
+        })
+        .collect();
+    let mid = 4 * refine + 1;
+    cfg.bearings[1].node = 8 * refine + 1;
+    cfg.unbalance[0].node = mid;
+    cfg.contacts[0].node = mid;
+    Rotor::new(cfg).unwrap()
+}
+
+fn substep_vs_mesh(c: &mut Criterion) {
+    let mut g = c.benchmark_group("truth_1000_substeps");
+    g.sample_size(20);
+    for refine in [1usize, 2, 4, 8] {
+        let rotor = refined_paper(refine);
+        let mut sim = TruthIntegrator::new(&rotor, TruthSettings::default()).unwrap();
+        sim.advance_to(0.7); // in contact
+        let start = sim.snapshot();
+        g.bench_function(BenchmarkId::new("elements", 8 * refine), |b| {
+            b.iter(|| {
+                sim.restore(&start).unwrap();
+                sim.advance_steps(1000);
+                sim.steps()
+            })
+        });
+    }
+    g.finish();
+}
+
+fn discretisation(c: &mut Criterion) {
+    let rotor = Rotor::new(presets::paper()).unwrap();
+    c.bench_function("discretize_zoh_1ms_paper", |b| {
+        b.iter(|| rotor.discretize(1e-3).unwrap().phi[(0, 0)])
+    });
+}
+
+criterion_group!(benches, paper_run, substep_vs_mesh, discretisation);
+criterion_main!(benches);
