@@ -39,9 +39,7 @@ pub enum EkfError {
     },
 
     /// A covariance is not symmetric within the tolerance.
-    #[error(
-        "{name} is not symmetric: |{name}[{row},{col}] - {name}[{col},{row}]| = {asymmetry:e} > {tolerance:e}"
-    )]
+    #[error("{name} is not symmetric: |{name}[{row},{col}] - {name}[{col},{row}]| = {asymmetry:e} > {tolerance:e}")]
     NotSymmetric {
         /// Name of the input.
         name: &'static str,

@@ -2,13 +2,13 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::EkfError;
 use crate::backend::{Backend, Jacobian, Observation};
 use crate::model::{JacobianStructure, MeasurementModel, MeasurementStructure, ProcessModel};
 use crate::validate::{
-    Definiteness, check_covariance, check_finite_matrix, check_shape, check_vector, cholesky,
-    cholesky_solve_in_place, symmetrise_in_place, symmetrised,
+    Definiteness, check_covariance, check_finite_matrix, check_shape, check_vector, cholesky, cholesky_solve_in_place,
+    symmetrise_in_place, symmetrised,
 };
-use crate::EkfError;
 
 /// Initial estimate and noise covariances of a filter, checked by
 /// [`Ekf::new`].
@@ -166,12 +166,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
     /// - [`EkfError::NonFinite`] for non-finite `x0`, `P0`, `Q`, `R` or `F₀`;
     /// - [`EkfError::NotSymmetric`], [`EkfError::NotPositiveSemidefinite`]
     ///   (`P0`, `Q`) and [`EkfError::NotPositiveDefinite`] (`R`).
-    pub fn new(
-        process: P,
-        measurement: M,
-        setup: FilterSetup,
-        mut backend: B,
-    ) -> Result<Self, EkfError> {
+    pub fn new(process: P, measurement: M, setup: FilterSetup, mut backend: B) -> Result<Self, EkfError> {
         let n = process.state_dim();
         let m = measurement.measurement_dim();
         if n == 0 {
@@ -275,13 +270,11 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         }
         let n = self.x.len();
         self.nis = None;
-        self.process
-            .propagate(self.step, &self.x, &mut self.x_next);
+        self.process.propagate(self.step, &self.x, &mut self.x_next);
         check_vector_len("process model output x_next", &self.x_next, n)?;
         self.jac_values.fill(0.0);
         let jac_shape = self.jac_values.shape();
-        self.process
-            .jacobian(self.step, &self.x, &mut self.jac_values);
+        self.process.jacobian(self.step, &self.x, &mut self.jac_values);
         if self.jac_values.shape() != jac_shape {
             return Err(EkfError::DimensionMismatch {
                 what: "process model Jacobian values",
@@ -306,8 +299,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 values: &self.jac_values,
             },
         };
-        self.backend
-            .predict_covariance(&self.p, f, &self.q, &mut self.p_next);
+        self.backend.predict_covariance(&self.p, f, &self.q, &mut self.p_next);
         if let Some((row, col, value)) = first_non_finite_mat(&self.p_next) {
             let step = self.step;
             return Ok(self.diverge(Divergence::NonFiniteCovariance {
@@ -387,13 +379,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         symmetrise_in_place(&mut self.s);
         if let Err((pivot, value)) = cholesky(&self.s, &mut self.chol) {
             let step = self.step;
-            return Ok(
-                self.diverge(Divergence::InnovationCovarianceNotPositiveDefinite {
-                    step,
-                    pivot,
-                    value,
-                }),
-            );
+            return Ok(self.diverge(Divergence::InnovationCovarianceNotPositiveDefinite { step, pivot, value }));
         }
         // K = U S⁻¹ (eq. 40), row by row.
         for i in 0..n {
@@ -408,12 +394,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         // NIS = νᵀ S⁻¹ ν.
         self.solve_buf.copy_from_slice(self.innovation.as_slice());
         cholesky_solve_in_place(&self.chol, &mut self.solve_buf);
-        let nis: f64 = self
-            .innovation
-            .iter()
-            .zip(&self.solve_buf)
-            .map(|(a, b)| a * b)
-            .sum();
+        let nis: f64 = self.innovation.iter().zip(&self.solve_buf).map(|(a, b)| a * b).sum();
         // x̂ ← x̂ + K ν (eq. 39).
         self.x_next.copy_from(&self.x);
         self.x_next.gemv(1.0, &self.gain, &self.innovation, 1.0);
@@ -426,15 +407,8 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 value,
             }));
         }
-        self.backend.joseph_update(
-            &self.p,
-            h,
-            &self.gain,
-            &self.r,
-            &self.u,
-            &self.s,
-            &mut self.p_next,
-        );
+        self.backend
+            .joseph_update(&self.p, h, &self.gain, &self.r, &self.u, &self.s, &mut self.p_next);
         if let Some((row, col, value)) = first_non_finite_mat(&self.p_next) {
             let step = self.step;
             return Ok(self.diverge(Divergence::NonFiniteCovariance {

@@ -15,8 +15,7 @@ pub use error::EkfError;
 pub use filter::{Divergence, Ekf, FilterSetup, Stage, Stats, StepStatus};
 pub use linalg::{DenseKernels, Faer, Nalgebra, Op};
 pub use model::{
-    JacobianStructure, LinearMeasurement, MeasurementModel, MeasurementStructure, ProcessModel,
-    SelectionMeasurement,
+    JacobianStructure, LinearMeasurement, MeasurementModel, MeasurementStructure, ProcessModel, SelectionMeasurement,
 };
 pub use validate::{PSD_FACTOR, SYMMETRY_RTOL, diagonal_covariance, isotropic_covariance};
 

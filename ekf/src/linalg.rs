@@ -32,15 +32,7 @@ pub trait DenseKernels: Debug + Default + Clone {
     /// # Panics
     /// If the shapes do not match (an internal error: the filter checks all
     /// user-supplied shapes before any product runs).
-    fn gemm(
-        c: &mut DMatrix<f64>,
-        accumulate: bool,
-        alpha: f64,
-        a: &DMatrix<f64>,
-        op_a: Op,
-        b: &DMatrix<f64>,
-        op_b: Op,
-    );
+    fn gemm(c: &mut DMatrix<f64>, accumulate: bool, alpha: f64, a: &DMatrix<f64>, op_a: Op, b: &DMatrix<f64>, op_b: Op);
 
     /// As [`DenseKernels::gemm`] for a square `C` of which only the lower
     /// triangle (with the diagonal) is needed: the strict upper triangle is

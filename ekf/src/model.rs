@@ -177,3 +177,36 @@ impl MeasurementModel for LinearMeasurement {
         h.copy_from(&self.h);
     }
 }
+
+impl<T: ProcessModel + ?Sized> ProcessModel for Box<T> {
+    fn state_dim(&self) -> usize {
+        (**self).state_dim()
+    }
+    fn jacobian_structure(&self) -> JacobianStructure {
+        (**self).jacobian_structure()
+    }
+    fn propagate(&mut self, step: u64, x: &DVector<f64>, x_next: &mut DVector<f64>) {
+        (**self).propagate(step, x, x_next);
+    }
+    fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
+        (**self).jacobian(step, x, values);
+    }
+}
+
+impl<T: MeasurementModel + ?Sized> MeasurementModel for Box<T> {
+    fn state_dim(&self) -> usize {
+        (**self).state_dim()
+    }
+    fn measurement_dim(&self) -> usize {
+        (**self).measurement_dim()
+    }
+    fn structure(&self) -> MeasurementStructure {
+        (**self).structure()
+    }
+    fn predict(&self, x: &DVector<f64>, z: &mut DVector<f64>) {
+        (**self).predict(x, z);
+    }
+    fn jacobian(&self, x: &DVector<f64>, h: &mut DMatrix<f64>) {
+        (**self).jacobian(x, h);
+    }
+}

@@ -48,19 +48,12 @@ pub struct BilinearProcess {
 impl BilinearProcess {
     /// The model with base `f0` (`n × n`) and the given couplings.
     pub fn new(f0: DMatrix<f64>, couplings: Vec<Coupling>, form: JacobianForm) -> Self {
-        Self {
-            f0,
-            couplings,
-            form,
-        }
+        Self { f0, couplings, form }
     }
 
     /// The same model, declaring its Jacobian as `form`.
     pub fn with_form(&self, form: JacobianForm) -> Self {
-        Self {
-            form,
-            ..self.clone()
-        }
+        Self { form, ..self.clone() }
     }
 
     /// The base matrix `F₀`.
@@ -124,12 +117,8 @@ impl ProcessModel for BilinearProcess {
             JacobianForm::Dense => values.copy_from(&self.dense_jacobian(x)),
             JacobianForm::BasePlusColumns => {
                 for (k, c) in self.couplings.iter().enumerate() {
-                    values
-                        .column_mut(2 * k)
-                        .axpy(c.gain * x[c.j], &c.direction, 0.0);
-                    values
-                        .column_mut(2 * k + 1)
-                        .axpy(c.gain * x[c.i], &c.direction, 0.0);
+                    values.column_mut(2 * k).axpy(c.gain * x[c.j], &c.direction, 0.0);
+                    values.column_mut(2 * k + 1).axpy(c.gain * x[c.i], &c.direction, 0.0);
                 }
             }
         }
@@ -190,9 +179,7 @@ pub fn random_problem(
     let couplings = couplings
         .iter()
         .map(|&(i, j)| Coupling {
-            direction: DVector::from_fn(n, |_, _| {
-                rng.sample::<f64, _>(StandardNormal) / (n as f64).sqrt()
-            }),
+            direction: DVector::from_fn(n, |_, _| rng.sample::<f64, _>(StandardNormal) / (n as f64).sqrt()),
             gain: coupling_gain,
             i,
             j,
@@ -236,11 +223,7 @@ pub fn mesh_sized_problem(elements: usize, form: JacobianForm, seed: u64) -> Ran
 /// (`q_k ~ N(0, Q)`, `r_k ~ N(0, R)`) from a truth drawn as `x̂₀` plus
 /// `N(0, P₀)`. Returns the truths `x_1 … x_steps` and the measurements
 /// `z_1 … z_steps`.
-pub fn simulate(
-    problem: &RandomProblem,
-    steps: usize,
-    seed: u64,
-) -> (Vec<DVector<f64>>, Vec<Vec<f64>>) {
+pub fn simulate(problem: &RandomProblem, steps: usize, seed: u64) -> (Vec<DVector<f64>>, Vec<Vec<f64>>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = problem.setup.x0.len();
     let m = problem.measured.len();
@@ -249,14 +232,8 @@ pub fn simulate(
             .expect("sample covariances are SPD")
             .l()
     };
-    let (lp, lq, lr) = (
-        chol(&problem.setup.p0),
-        chol(&problem.setup.q),
-        chol(&problem.setup.r),
-    );
-    let mut draw = |l: &DMatrix<f64>, k: usize| {
-        l * DVector::from_fn(k, |_, _| rng.sample::<f64, _>(StandardNormal))
-    };
+    let (lp, lq, lr) = (chol(&problem.setup.p0), chol(&problem.setup.q), chol(&problem.setup.r));
+    let mut draw = |l: &DMatrix<f64>, k: usize| l * DVector::from_fn(k, |_, _| rng.sample::<f64, _>(StandardNormal));
     let mut x = &problem.setup.x0 + draw(&lp, n);
     let mut truths = Vec::with_capacity(steps);
     let mut zs = Vec::with_capacity(steps);

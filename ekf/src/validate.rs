@@ -25,11 +25,7 @@ pub(crate) enum Definiteness {
     Definite,
 }
 
-pub(crate) fn check_vector(
-    name: &'static str,
-    v: &DVector<f64>,
-    len: usize,
-) -> Result<(), EkfError> {
+pub(crate) fn check_vector(name: &'static str, v: &DVector<f64>, len: usize) -> Result<(), EkfError> {
     if v.len() != len {
         return Err(EkfError::DimensionMismatch {
             what: name,
@@ -48,12 +44,7 @@ pub(crate) fn check_vector(
     Ok(())
 }
 
-pub(crate) fn check_shape(
-    name: &'static str,
-    a: &DMatrix<f64>,
-    rows: usize,
-    cols: usize,
-) -> Result<(), EkfError> {
+pub(crate) fn check_shape(name: &'static str, a: &DMatrix<f64>, rows: usize, cols: usize) -> Result<(), EkfError> {
     if a.shape() != (rows, cols) {
         return Err(EkfError::DimensionMismatch {
             what: name,
@@ -115,11 +106,7 @@ pub(crate) fn check_covariance(
     match kind {
         Definiteness::Definite => {
             let mut l = DMatrix::zeros(n, n);
-            cholesky(&sym, &mut l).map_err(|(pivot, value)| EkfError::NotPositiveDefinite {
-                name,
-                pivot,
-                value,
-            })
+            cholesky(&sym, &mut l).map_err(|(pivot, value)| EkfError::NotPositiveDefinite { name, pivot, value })
         }
         Definiteness::Semi => {
             let is_diagonal = (0..n).all(|j| (0..n).all(|i| i == j || sym[(i, j)] == 0.0));
@@ -128,10 +115,7 @@ pub(crate) fn check_covariance(
             } else {
                 let eig = nalgebra::SymmetricEigen::new(sym);
                 let max_abs = eig.eigenvalues.amax();
-                (
-                    eig.eigenvalues.min(),
-                    PSD_FACTOR * n as f64 * f64::EPSILON * max_abs,
-                )
+                (eig.eigenvalues.min(), PSD_FACTOR * n as f64 * f64::EPSILON * max_abs)
             };
             if min_eigenvalue < -tolerance {
                 Err(EkfError::NotPositiveSemidefinite {
@@ -219,11 +203,7 @@ pub(crate) fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut [f64]) {
 /// [`EkfError::NonPositiveSigma`] if a σ is `<= 0` or not finite (σ > 0 is
 /// required by eqs. (19) and (33)).
 pub fn diagonal_covariance(name: &'static str, sigmas: &[f64]) -> Result<DMatrix<f64>, EkfError> {
-    if let Some((index, &value)) = sigmas
-        .iter()
-        .enumerate()
-        .find(|(_, s)| !(s.is_finite() && **s > 0.0))
-    {
+    if let Some((index, &value)) = sigmas.iter().enumerate().find(|(_, s)| !(s.is_finite() && **s > 0.0)) {
         return Err(EkfError::NonPositiveSigma { name, index, value });
     }
     Ok(DMatrix::from_diagonal(&DVector::from_iterator(
@@ -236,11 +216,7 @@ pub fn diagonal_covariance(name: &'static str, sigmas: &[f64]) -> Result<DMatrix
 ///
 /// # Errors
 /// [`EkfError::NonPositiveSigma`] if σ is `<= 0` or not finite.
-pub fn isotropic_covariance(
-    name: &'static str,
-    sigma: f64,
-    dim: usize,
-) -> Result<DMatrix<f64>, EkfError> {
+pub fn isotropic_covariance(name: &'static str, sigma: f64, dim: usize) -> Result<DMatrix<f64>, EkfError> {
     diagonal_covariance(name, &vec![sigma; dim])
 }
 
@@ -277,12 +253,19 @@ mod tests {
         let asym = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.4, 1.0]);
         assert!(matches!(
             check_covariance("Q", &asym, 2, Definiteness::Semi),
-            Err(EkfError::NotSymmetric { name: "Q", row: 1, col: 0, .. })
+            Err(EkfError::NotSymmetric {
+                name: "Q",
+                row: 1,
+                col: 0,
+                ..
+            })
         ));
         // Eigenvalues 3 and -1.
         let indefinite = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
         match check_covariance("P0", &indefinite, 2, Definiteness::Semi) {
-            Err(EkfError::NotPositiveSemidefinite { name, min_eigenvalue, .. }) => {
+            Err(EkfError::NotPositiveSemidefinite {
+                name, min_eigenvalue, ..
+            }) => {
                 assert_eq!(name, "P0");
                 assert!((min_eigenvalue + 1.0).abs() < 1e-14);
             }
@@ -293,7 +276,11 @@ mod tests {
         assert_eq!(check_covariance("Q", &singular, 2, Definiteness::Semi), Ok(()));
         assert!(matches!(
             check_covariance("R", &singular, 2, Definiteness::Definite),
-            Err(EkfError::NotPositiveDefinite { name: "R", pivot: 1, .. })
+            Err(EkfError::NotPositiveDefinite {
+                name: "R",
+                pivot: 1,
+                ..
+            })
         ));
         let diag_neg = DMatrix::from_diagonal(&DVector::from_column_slice(&[1.0, -1e-30]));
         assert!(matches!(
@@ -304,11 +291,20 @@ mod tests {
         inf[(1, 1)] = f64::INFINITY;
         assert!(matches!(
             check_covariance("P0", &inf, 2, Definiteness::Semi),
-            Err(EkfError::NonFinite { name: "P0", row: 1, col: 1, .. })
+            Err(EkfError::NonFinite {
+                name: "P0",
+                row: 1,
+                col: 1,
+                ..
+            })
         ));
         assert!(matches!(
             check_covariance("P0", &inf, 3, Definiteness::Semi),
-            Err(EkfError::DimensionMismatch { what: "P0", expected: (3, 3), got: (2, 2) })
+            Err(EkfError::DimensionMismatch {
+                what: "P0",
+                expected: (3, 3),
+                got: (2, 2)
+            })
         ));
     }
 
@@ -316,7 +312,11 @@ mod tests {
     fn sigma_helpers_reject_non_positive() {
         assert_eq!(
             diagonal_covariance("sigma_eta", &[1.0, 0.0]),
-            Err(EkfError::NonPositiveSigma { name: "sigma_eta", index: 1, value: 0.0 })
+            Err(EkfError::NonPositiveSigma {
+                name: "sigma_eta",
+                index: 1,
+                value: 0.0
+            })
         );
         assert!(matches!(
             isotropic_covariance("sigma_r", -1e-6, 4),

@@ -70,20 +70,10 @@ impl<K: DenseKernels> Backend for DenseBackend<K> {
         self.kr = DMatrix::zeros(n, m);
     }
 
-    fn predict_covariance(
-        &mut self,
-        p: &DMatrix<f64>,
-        f: Jacobian<'_>,
-        q: &DMatrix<f64>,
-        out: &mut DMatrix<f64>,
-    ) {
+    fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
         let f: &DMatrix<f64> = match f {
             Jacobian::Dense(f) => f,
-            Jacobian::BasePlusColumns {
-                base,
-                columns,
-                values,
-            } => {
+            Jacobian::BasePlusColumns { base, columns, values } => {
                 self.f.copy_from(base);
                 for (c, &col) in columns.iter().enumerate() {
                     let mut dst = self.f.column_mut(col);

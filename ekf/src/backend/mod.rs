@@ -68,13 +68,7 @@ pub trait Backend: std::fmt::Debug {
     fn prepare(&mut self, n: usize, m: usize);
 
     /// `out ← F P Fᵀ + Q` (eq. 37).
-    fn predict_covariance(
-        &mut self,
-        p: &DMatrix<f64>,
-        f: Jacobian<'_>,
-        q: &DMatrix<f64>,
-        out: &mut DMatrix<f64>,
-    );
+    fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>);
 
     /// `u ← P Hᵀ` (`n × m`), the cross covariance that gives the innovation
     /// covariance `S = H U + R` and the gain `K = U S⁻¹` (eq. 40).

@@ -66,24 +66,14 @@ impl<K: DenseKernels> Backend for StructuredBackend<K> {
         self.right = DMatrix::zeros(n, 2 * m);
     }
 
-    fn predict_covariance(
-        &mut self,
-        p: &DMatrix<f64>,
-        f: Jacobian<'_>,
-        q: &DMatrix<f64>,
-        out: &mut DMatrix<f64>,
-    ) {
+    fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
         match f {
             Jacobian::Dense(f) => {
                 K::gemm(&mut self.g, false, 1.0, f, Op::N, p, Op::N);
                 out.copy_from(q);
                 K::gemm_lower(out, true, 1.0, &self.g, Op::N, f, Op::T);
             }
-            Jacobian::BasePlusColumns {
-                base,
-                columns,
-                values,
-            } => {
+            Jacobian::BasePlusColumns { base, columns, values } => {
                 let n = p.nrows();
                 K::gemm(&mut self.g, false, 1.0, base, Op::N, p, Op::N);
                 out.copy_from(q);

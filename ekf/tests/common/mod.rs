@@ -1,0 +1,91 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use ekf::samples::{BilinearProcess, JacobianForm, RandomProblem};
+use ekf::{Backend, Ekf, FilterSetup, LinearMeasurement, MeasurementModel, SelectionMeasurement};
+use nalgebra::{DMatrix, DVector};
+
+/// How the measurement model is declared: the same `H`, two code paths.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeasKind {
+    Selection,
+    DenseH,
+}
+
+pub const FORMS: [JacobianForm; 2] = [JacobianForm::Dense, JacobianForm::BasePlusColumns];
+pub const MEAS: [MeasKind; 2] = [MeasKind::Selection, MeasKind::DenseH];
+
+pub fn measurement(kind: MeasKind, n: usize, measured: &[usize]) -> Box<dyn MeasurementModel> {
+    match kind {
+        MeasKind::Selection => Box::new(SelectionMeasurement::new(n, measured.to_vec())),
+        MeasKind::DenseH => Box::new(LinearMeasurement::from_selection(n, measured)),
+    }
+}
+
+pub type Filter<B> = Ekf<BilinearProcess, Box<dyn MeasurementModel>, B>;
+
+pub fn build<B: Backend + Default>(problem: &RandomProblem, form: JacobianForm, kind: MeasKind) -> Filter<B> {
+    let n = problem.setup.x0.len();
+    Ekf::new(
+        problem.process.with_form(form),
+        measurement(kind, n, &problem.measured),
+        problem.setup.clone(),
+        B::default(),
+    )
+    .expect("valid sample problem")
+}
+
+pub fn rel_vec(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+    (a - b).norm() / b.norm()
+}
+
+pub fn rel_mat(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    (a - b).norm() / b.norm()
+}
+
+/// A textbook EKF written out with nalgebra's operators, independent of the
+/// crate's code: `P⁻ = F P Fᵀ + Q`, `K = P⁻ Hᵀ (H P⁻ Hᵀ + R)⁻¹`,
+/// `P = (I - K H) P⁻ (I - K H)ᵀ + K R Kᵀ`.
+pub struct Textbook {
+    pub process: BilinearProcess,
+    pub h: DMatrix<f64>,
+    pub q: DMatrix<f64>,
+    pub r: DMatrix<f64>,
+    pub x: DVector<f64>,
+    pub p: DMatrix<f64>,
+}
+
+impl Textbook {
+    pub fn new(problem: &RandomProblem) -> Self {
+        let FilterSetup { x0, p0, q, r } = problem.setup.clone();
+        let n = x0.len();
+        Self {
+            process: problem.process.clone(),
+            h: LinearMeasurement::from_selection(n, &problem.measured).matrix().clone(),
+            q,
+            r,
+            x: x0,
+            p: p0,
+        }
+    }
+
+    pub fn predict(&mut self) {
+        let f = self.process.dense_jacobian(&self.x);
+        self.x = self.process.eval(&self.x);
+        self.p = &f * &self.p * f.transpose() + &self.q;
+    }
+
+    /// Returns the NIS.
+    pub fn update(&mut self, z: &[f64]) -> f64 {
+        let n = self.x.len();
+        let z = DVector::from_column_slice(z);
+        let nu = &z - &self.h * &self.x;
+        let s = &self.h * &self.p * self.h.transpose() + &self.r;
+        let s_inv = s.clone().try_inverse().expect("S invertible");
+        let k = &self.p * self.h.transpose() * &s_inv;
+        self.x = &self.x + &k * &nu;
+        let a = DMatrix::identity(n, n) - &k * &self.h;
+        self.p = &a * &self.p * a.transpose() + &k * &self.r * k.transpose();
+        (nu.transpose() * s_inv * nu)[(0, 0)]
+    }
+}
