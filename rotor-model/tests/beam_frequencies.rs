@@ -83,27 +83,65 @@ fn jeffcott_natural_frequency() {
 
 /// Section 4 quotes "lowest eigenfrequency 23.71 [1/s]". This prints the
 /// project's first mode in both readings of Table 1 next to it. The project
-/// reads E as 190 GPa (steel): 162.45 rad/s = 25.86 Hz. Neither reading gives
-/// 23.71 in rad/s or in Hz; the nearest is the steel reading in Hz (25.86 Hz,
-/// 9 % above), so the project takes "[1/s]" to mean Hz of a slightly
-/// different model (docs/reading.md).
+/// reads "[1/s]" as cycles per second (Hz): in rad/s neither reading comes
+/// near (162.45 and 16.42). With E = 190 GPa (adopted) and the printed
+/// k_b = 10 × 10⁸ N/m the first mode is 25.86 Hz, 9 % above; with
+/// k_b = 10⁸ N/m it is 23.68 Hz, within 0.2 % of the paper's figure, which
+/// suggests the paper's computation used k_b = 10⁸ N/m (docs/reading.md).
 #[test]
 fn paper_first_eigenfrequency_next_to_section_4() {
+    let hz = |w: f64| w / (2.0 * PI);
     let steel = Rotor::new(presets::paper()).unwrap().natural_frequencies().unwrap()[0];
     let printed = Rotor::new(presets::paper_table1())
         .unwrap()
         .natural_frequencies()
         .unwrap()[0];
-    println!("Section 4: lowest eigenfrequency 23.71 [1/s]");
+    let mut soft = presets::paper();
+    for b in &mut soft.bearings {
+        b.stiffness = 1e8;
+    }
+    let soft = Rotor::new(soft).unwrap().natural_frequencies().unwrap()[0];
+    println!("Section 4: lowest eigenfrequency 23.71 [1/s], read as Hz");
     println!(
-        "  E = 190 GPa (adopted): {steel:.2} rad/s = {:.2} Hz",
-        steel / (2.0 * PI)
+        "  E = 190 GPa, k_b = 1e9 N/m (adopted): {steel:.2} rad/s = {:.2} Hz",
+        hz(steel)
     );
     println!(
-        "  E = 1.9 GPa (as printed): {printed:.2} rad/s = {:.3} Hz",
-        printed / (2.0 * PI)
+        "  E = 1.9 GPa, k_b = 1e9 N/m (as printed): {printed:.2} rad/s = {:.3} Hz",
+        hz(printed)
     );
+    println!("  E = 190 GPa, k_b = 1e8 N/m: {soft:.2} rad/s = {:.2} Hz", hz(soft));
     // both planes give the same frequency; values of READING.md
     assert!((steel - 162.45).abs() < 0.01, "{steel}");
     assert!((printed - 16.42).abs() < 0.01, "{printed}");
+    assert!((hz(soft) - 23.71).abs() < 0.002 * 23.71, "{}", hz(soft));
+}
+
+/// With mass-proportional damping only (D = β M), every mode of A is
+/// λ = −β/2 ± i √(ω² − β²/4), with ω from the undamped symmetric problem: two
+/// independent algorithms (nonsymmetric Schur on A, Cholesky plus symmetric
+/// eigenproblem on K, M) must agree.
+#[test]
+fn proportional_damping_eigenvalues() {
+    let mut cfg = presets::paper();
+    cfg.rayleigh = rotor_model::Rayleigh { alpha: 0.0, beta: 3.0 };
+    for b in &mut cfg.bearings {
+        b.damping = 0.0;
+    }
+    let r = Rotor::new(cfg).unwrap();
+    let w = r.natural_frequencies().unwrap();
+    let ev = r.damped_eigenvalues().unwrap();
+    // A backward-stable nonsymmetric solver is accurate to about ε ‖A‖ in
+    // absolute terms for well-conditioned eigenvalues: ‖A‖₁ ≈ 9e10 1/s here
+    // (the stiff rotational DOFs), so about 2e-5 1/s; allow ten times that.
+    let norm_a = r.state_matrix().abs().row_sum().max();
+    let tol = 10.0 * f64::EPSILON * norm_a;
+    println!("‖A‖₁ = {norm_a:.3e}, tolerance {tol:.1e} 1/s");
+    // the first six undamped modes (three per plane) and their pairs
+    for (i, &wi) in w.iter().take(6).enumerate() {
+        let want_im = (wi * wi - 2.25).sqrt();
+        let l = ev[2 * i];
+        assert!((l.re + 1.5).abs() < tol, "mode {i}: {l}");
+        assert!((l.im.abs() - want_im).abs() < tol, "mode {i}: {l} vs ±{want_im}");
+    }
 }
