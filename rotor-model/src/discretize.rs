@@ -98,7 +98,7 @@ pub fn discretize_polynomial(
 /// Diagonal balancing in the manner of LAPACK's gebal (scaling only): scales
 /// row i by 1/d_i and column i by d_i, powers of two, until the off-diagonal
 /// row and column norms are within a factor of two. Returns d.
-fn balance(x: &mut DMatrix<f64>) -> Vec<f64> {
+pub(crate) fn balance(x: &mut DMatrix<f64>) -> Vec<f64> {
     let n = x.nrows();
     let mut d = vec![1.0; n];
     for _sweep in 0..100 {

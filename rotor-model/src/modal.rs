@@ -41,10 +41,14 @@ pub fn natural_frequencies_constrained(
 }
 
 /// Eigenvalues λ of A (1/s), sorted by |Im λ| then Re λ: the damped modes
-/// come in pairs a ± i b, with damped frequency b and decay −a.
+/// come in pairs a ± i b, with damped frequency b and decay −a. A is
+/// balanced first (an exact similarity by powers of two), as LAPACK's
+/// geev does, which matters for this badly scaled state.
 pub fn damped_eigenvalues(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, ModelError> {
     let n = a.nrows();
-    let fa = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);
+    let mut balanced = a.clone();
+    crate::discretize::balance(&mut balanced);
+    let fa = faer::Mat::<f64>::from_fn(n, n, |i, j| balanced[(i, j)]);
     let ev = fa
         .eigenvalues()
         .map_err(|e| ModelError::Numerical(format!("eigenvalues of A: {e:?}")))?;

@@ -131,9 +131,10 @@ fn proportional_damping_eigenvalues() {
     let r = Rotor::new(cfg).unwrap();
     let w = r.natural_frequencies().unwrap();
     let ev = r.damped_eigenvalues().unwrap();
-    // A backward-stable nonsymmetric solver is accurate to about ε ‖A‖ in
-    // absolute terms for well-conditioned eigenvalues: ‖A‖₁ ≈ 9e10 1/s here
-    // (the stiff rotational DOFs), so about 2e-5 1/s; allow ten times that.
+    // A backward-stable nonsymmetric solver on the balanced A is accurate to
+    // about ε ‖A‖ in absolute terms for well-conditioned eigenvalues; the
+    // unbalanced ‖A‖₁ ≈ 9e10 1/s (stiff rotational DOFs) bounds it at
+    // 2e-5 1/s. Allow ten times that.
     let norm_a = r.state_matrix().abs().row_sum().max();
     let tol = 10.0 * f64::EPSILON * norm_a;
     println!("‖A‖₁ = {norm_a:.3e}, tolerance {tol:.1e} 1/s");
