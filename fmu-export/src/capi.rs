@@ -208,7 +208,11 @@ pub unsafe extern "C" fn fmi2Instantiate(
             name: CString::new(name.clone()).expect("from a C string"),
         };
         let refuse = |msg: &str| {
-            host.send(Status::fmi2Error, LogCategory::StatusError, &format!("fmi2Instantiate: {msg}"));
+            host.send(
+                Status::fmi2Error,
+                LogCategory::StatusError,
+                &format!("fmi2Instantiate: {msg}"),
+            );
             None
         };
         if name.is_empty() {
@@ -619,7 +623,10 @@ pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
     _dvUnknown: *mut fmi2Real,
 ) -> fmi2Status {
     with_instance(c, Function::GetDirectionalDerivative, |i| {
-        i.unsupported(Function::GetDirectionalDerivative, "providesDirectionalDerivative=\"false\"")
+        i.unsupported(
+            Function::GetDirectionalDerivative,
+            "providesDirectionalDerivative=\"false\"",
+        )
     })
 }
 

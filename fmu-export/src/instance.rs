@@ -44,7 +44,11 @@ pub fn check_instantiate(fmu_type: i32, guid: &str, resource_location: Option<&s
         Some(fmi2Type::fmi2ModelExchange) => {
             return Err("fmuType = fmi2ModelExchange: this FMU implements Co-Simulation only".into());
         }
-        None => return Err(format!("fmuType = {fmu_type} is neither fmi2ModelExchange (0) nor fmi2CoSimulation (1)")),
+        None => {
+            return Err(format!(
+                "fmuType = {fmu_type} is neither fmi2ModelExchange (0) nor fmi2CoSimulation (1)"
+            ));
+        }
     }
     let expected = model_description().guid.as_str();
     if guid != expected {
@@ -173,7 +177,11 @@ impl<S: Simulator> Instance<S> {
         if self.state != SlaveState::Fatal {
             self.state = SlaveState::Error;
         }
-        self.log(Status::fmi2Error, LogCategory::StatusError, &format!("{}: {message}", f.name()));
+        self.log(
+            Status::fmi2Error,
+            LogCategory::StatusError,
+            &format!("{}: {message}", f.name()),
+        );
         Status::fmi2Error
     }
 
@@ -407,7 +415,9 @@ impl<S: Simulator> Instance<S> {
     pub fn get_string(&mut self, vrs: &[u32]) -> Status {
         self.run(Function::GetString, |_| match vrs.first() {
             None => Ok(Status::fmi2OK),
-            Some(vr) => Err(format!("unknown value reference {vr}: this FMU has no String variables")),
+            Some(vr) => Err(format!(
+                "unknown value reference {vr}: this FMU has no String variables"
+            )),
         })
     }
 
@@ -471,7 +481,9 @@ impl<S: Simulator> Instance<S> {
     pub fn set_string(&mut self, vrs: &[u32]) -> Status {
         self.run(Function::SetString, |_| match vrs.first() {
             None => Ok(Status::fmi2OK),
-            Some(vr) => Err(format!("unknown value reference {vr}: this FMU has no String variables")),
+            Some(vr) => Err(format!(
+                "unknown value reference {vr}: this FMU has no String variables"
+            )),
         })
     }
 
@@ -512,11 +524,12 @@ impl<S: Simulator> Instance<S> {
             sim.advance_to(target);
             let mut out = me.values.clone();
             sim.write_outputs(&mut out);
-            let bad = Var::ALL
-                .iter()
-                .find(|v| v.spec().causality == Causality::Output && matches!(out.get(**v), Value::Real(x) if !x.is_finite()));
+            let bad = Var::ALL.iter().find(|v| {
+                v.spec().causality == Causality::Output && matches!(out.get(**v), Value::Real(x) if !x.is_finite())
+            });
             if let Some(v) = bad {
-                sim.restore(&before).map_err(|e| format!("cannot return to the step start: {e}"))?;
+                sim.restore(&before)
+                    .map_err(|e| format!("cannot return to the step start: {e}"))?;
                 me.state = SlaveState::StepFailed;
                 me.terminate_requested = true;
                 me.log(
@@ -572,7 +585,10 @@ impl<S: Simulator> Instance<S> {
     /// `fmi2GetIntegerStatus`: FMI 2.0 defines none.
     pub fn get_integer_status(&mut self, kind: i32) -> Status {
         self.run(Function::GetIntegerStatus, |_| {
-            Err(format!("status kind {} is not available as an Integer", kind_name(kind)))
+            Err(format!(
+                "status kind {} is not available as an Integer",
+                kind_name(kind)
+            ))
         })
     }
 

@@ -200,21 +200,48 @@ impl Var {
             k_s => (
                 Parameter,
                 Tunable,
-                param(1.0, "", 0.0, "Contact stiffness factor: penalty stiffness k_s * 1e9 N/m (eq. 7, Section 4)"),
+                param(
+                    1.0,
+                    "",
+                    0.0,
+                    "Contact stiffness factor: penalty stiffness k_s * 1e9 N/m (eq. 7, Section 4)",
+                ),
             ),
             mu => (
                 Parameter,
                 Tunable,
-                param(0.2, "", 0.0, "Dry-friction coefficient (eq. 7; Section 4: 0.2 forward, 0.5 backward whirl)"),
+                param(
+                    0.2,
+                    "",
+                    0.0,
+                    "Dry-friction coefficient (eq. 7; Section 4: 0.2 forward, 0.5 backward whirl)",
+                ),
             ),
-            r0 => (Parameter, Fixed, param(1.55e-3, "m", 0.0, "Radial clearance at node 5 (Table 1)")),
+            r0 => (
+                Parameter,
+                Fixed,
+                param(1.55e-3, "m", 0.0, "Radial clearance at node 5 (Table 1)"),
+            ),
             r_r => (
                 Parameter,
                 Fixed,
-                param(0.225, "m", 0.0, "Rotor radius at the contact, for the slip velocity (eq. 8)"),
+                param(
+                    0.225,
+                    "m",
+                    0.0,
+                    "Rotor radius at the contact, for the slip velocity (eq. 8)",
+                ),
             ),
-            m_u => (Parameter, Fixed, param(20.0, "kg", 0.0, "Unbalance mass at node 5 (Table 1)")),
-            gamma => (Parameter, Fixed, param(35e-3, "m", 0.0, "Unbalance eccentricity (Table 1)")),
+            m_u => (
+                Parameter,
+                Fixed,
+                param(20.0, "kg", 0.0, "Unbalance mass at node 5 (Table 1)"),
+            ),
+            gamma => (
+                Parameter,
+                Fixed,
+                param(35e-3, "m", 0.0, "Unbalance eccentricity (Table 1)"),
+            ),
             Omega_final => (
                 Parameter,
                 Fixed,
@@ -225,13 +252,26 @@ impl Var {
                     "Final speed of the run-up tau dOmega/dt + Omega = Omega_final (eq. 43)",
                 ),
             ),
-            tau_runup => (Parameter, Fixed, param(0.5, "s", 0.0, "Time constant of the run-up (eq. 43)")),
+            tau_runup => (
+                Parameter,
+                Fixed,
+                param(0.5, "s", 0.0, "Time constant of the run-up (eq. 43)"),
+            ),
             E => (
                 Parameter,
                 Fixed,
-                param(1.9e11, "Pa", 0.0, "Young's modulus of all elements (Table 1 read as 190 GPa)"),
+                param(
+                    1.9e11,
+                    "Pa",
+                    0.0,
+                    "Young's modulus of all elements (Table 1 read as 190 GPa)",
+                ),
             ),
-            rho => (Parameter, Fixed, param(7850.0, "kg/m3", 0.0, "Density of all elements (Table 1)")),
+            rho => (
+                Parameter,
+                Fixed,
+                param(7850.0, "kg/m3", 0.0, "Density of all elements (Table 1)"),
+            ),
             k_b => (
                 Parameter,
                 Fixed,
@@ -242,14 +282,31 @@ impl Var {
                 Fixed,
                 param(1000.0, "N.s/m", 0.0, "Damping of both bearings (Table 1)"),
             ),
-            alpha => (Parameter, Fixed, param(0.002, "s", 0.0, "Rayleigh factor of K0 (eq. A2, Table 1)")),
-            beta => (Parameter, Fixed, param(0.002, "1/s", 0.0, "Rayleigh factor of M0 (eq. A2, Table 1)")),
+            alpha => (
+                Parameter,
+                Fixed,
+                param(0.002, "s", 0.0, "Rayleigh factor of K0 (eq. A2, Table 1)"),
+            ),
+            beta => (
+                Parameter,
+                Fixed,
+                param(0.002, "1/s", 0.0, "Rayleigh factor of M0 (eq. A2, Table 1)"),
+            ),
             m_gravity => (
                 Parameter,
                 Fixed,
-                param(863.0, "kg", 0.0, "Shaft mass for the lumped gravity load G = m g (eq. 4, Table 1)"),
+                param(
+                    863.0,
+                    "kg",
+                    0.0,
+                    "Shaft mass for the lumped gravity load G = m g (eq. 4, Table 1)",
+                ),
             ),
-            g => (Parameter, Fixed, param(9.81, "m/s2", 0.0, "Gravitational acceleration, along +y")),
+            g => (
+                Parameter,
+                Fixed,
+                param(9.81, "m/s2", 0.0, "Gravitational acceleration, along +y"),
+            ),
             internal_step => (
                 Parameter,
                 Fixed,
@@ -264,7 +321,11 @@ impl Var {
                 Parameter,
                 Fixed,
                 (
-                    Kind::Integer { start: 5, min: 1, max: 9 },
+                    Kind::Integer {
+                        start: 5,
+                        min: 1,
+                        max: 9,
+                    },
                     "Node (1-based) at which F_ext_y, F_ext_x act",
                 ),
             ),
@@ -295,30 +356,57 @@ impl Var {
             Omega_in => (
                 Input,
                 Continuous,
-                param(0.0, "rad/s", f64::NEG_INFINITY, "Shaft speed, used when speed_from_input = true"),
+                param(
+                    0.0,
+                    "rad/s",
+                    f64::NEG_INFINITY,
+                    "Shaft speed, used when speed_from_input = true",
+                ),
             ),
             F_ext_y => (
                 Input,
                 Continuous,
-                param(0.0, "N", f64::NEG_INFINITY, "External force on node ext_node, y (held over each step)"),
+                param(
+                    0.0,
+                    "N",
+                    f64::NEG_INFINITY,
+                    "External force on node ext_node, y (held over each step)",
+                ),
             ),
             F_ext_x => (
                 Input,
                 Continuous,
-                param(0.0, "N", f64::NEG_INFINITY, "External force on node ext_node, x (held over each step)"),
+                param(
+                    0.0,
+                    "N",
+                    f64::NEG_INFINITY,
+                    "External force on node ext_node, x (held over each step)",
+                ),
             ),
             y2 => (Output, Continuous, output("m", "Displacement y of node 2 (sensor)")),
             x2 => (Output, Continuous, output("m", "Displacement x of node 2 (sensor)")),
             y8 => (Output, Continuous, output("m", "Displacement y of node 8 (sensor)")),
             x8 => (Output, Continuous, output("m", "Displacement x of node 8 (sensor)")),
-            y5 => (Output, Continuous, output("m", "Displacement y of node 5 (contact node)")),
-            x5 => (Output, Continuous, output("m", "Displacement x of node 5 (contact node)")),
+            y5 => (
+                Output,
+                Continuous,
+                output("m", "Displacement y of node 5 (contact node)"),
+            ),
+            x5 => (
+                Output,
+                Continuous,
+                output("m", "Displacement x of node 5 (contact node)"),
+            ),
             vy5 => (Output, Continuous, output("m/s", "Velocity y of node 5")),
             vx5 => (Output, Continuous, output("m/s", "Velocity x of node 5")),
             d5 => (Output, Continuous, output("m", "Radial displacement of node 5 (eq. 6)")),
             Fc_y => (Output, Continuous, output("N", "Contact force on the rotor, y (eq. 7)")),
             Fc_x => (Output, Continuous, output("N", "Contact force on the rotor, x (eq. 7)")),
-            F_N => (Output, Continuous, output("N", "Normal contact force k_s 1e9 (d5 - r0) in contact")),
+            F_N => (
+                Output,
+                Continuous,
+                output("N", "Normal contact force k_s 1e9 (d5 - r0) in contact"),
+            ),
             contact => (
                 Output,
                 Discrete,
@@ -329,7 +417,10 @@ impl Var {
             phi_whirl => (
                 Output,
                 Continuous,
-                output("rad", "Unwrapped orbit angle atan2(y5, x5) of node 5 (phi* of Figure 3a)"),
+                output(
+                    "rad",
+                    "Unwrapped orbit angle atan2(y5, x5) of node 5 (phi* of Figure 3a)",
+                ),
             ),
         };
         Spec {
@@ -503,6 +594,31 @@ mod tests {
         }
         assert_eq!(Var::ALL.len(), Var::phi_whirl as usize + 1);
         assert_eq!(Var::from_vr(Var::ALL.len() as u32), None);
+    }
+
+    #[test]
+    fn readme_lists_every_variable_with_its_start() {
+        let readme = include_str!("../README.md");
+        for v in &model_description().variables {
+            let start = match &v.ty {
+                VariableType::Real { start, .. } => start.map(|s| format!("{s}")),
+                VariableType::Integer { start, .. } => start.map(|s| s.to_string()),
+                VariableType::Boolean { start } => start.map(|s| s.to_string()),
+                VariableType::String { start } => start.clone(),
+            };
+            let row = format!("| {} | `{}` | {} |", v.value_reference, v.name, v.causality.as_str());
+            let line = readme
+                .lines()
+                .find(|l| l.starts_with(&row))
+                .unwrap_or_else(|| panic!("README has no row `{row}`"));
+            if let Some(s) = start {
+                let cell = line.split(" | ").nth(6).unwrap();
+                assert_eq!(cell.parse::<f64>().ok(), s.parse::<f64>().ok(), "{}: {line}", v.name);
+                if s.parse::<f64>().is_err() {
+                    assert_eq!(cell, s, "{}", v.name);
+                }
+            }
+        }
     }
 
     #[test]

@@ -29,7 +29,9 @@ fn in_init_mode(f: &Fmu) {
 
 /// (case, text the error message must contain, calls).
 const CASES: &[Case] = &[
-    ("DoStep before initialisation", "illegal call sequence", |f| f.do_step(0.0, 1e-3)),
+    ("DoStep before initialisation", "illegal call sequence", |f| {
+        f.do_step(0.0, 1e-3)
+    }),
     ("DoStep in initialisation mode", "illegal call sequence", |f| {
         in_init_mode(f);
         f.do_step(0.0, 1e-3)
@@ -47,18 +49,28 @@ const CASES: &[Case] = &[
         initialized(f);
         f.set_real(&[(Var::time, 1.0)])
     }),
-    ("GetReal of an unknown value reference", "unknown value reference 4242", |f| {
-        initialized(f);
-        let mut x = 0.0;
-        unsafe { fmi2GetReal(f.c, &4242, 1, &mut x) }
-    }),
-    ("SetReal of an unknown value reference", "unknown value reference 77", |f| {
-        unsafe { fmi2SetReal(f.c, &77, 1, &1.0) }
-    }),
-    ("GetReal of a Boolean variable", "is a Boolean variable, not a Real one", |f| {
-        initialized(f);
-        f.get_real(&[Var::contact]).0
-    }),
+    (
+        "GetReal of an unknown value reference",
+        "unknown value reference 4242",
+        |f| {
+            initialized(f);
+            let mut x = 0.0;
+            unsafe { fmi2GetReal(f.c, &4242, 1, &mut x) }
+        },
+    ),
+    (
+        "SetReal of an unknown value reference",
+        "unknown value reference 77",
+        |f| unsafe { fmi2SetReal(f.c, &77, 1, &1.0) },
+    ),
+    (
+        "GetReal of a Boolean variable",
+        "is a Boolean variable, not a Real one",
+        |f| {
+            initialized(f);
+            f.get_real(&[Var::contact]).0
+        },
+    ),
     ("GetString of any value reference", "no String variables", |f| {
         initialized(f);
         let mut s: fmi2String = std::ptr::null();
@@ -80,16 +92,24 @@ const CASES: &[Case] = &[
         initialized(f);
         f.do_step(f64::NAN, 1e-3)
     }),
-    ("a communication point that jumps", "does not continue the last step", |f| {
-        initialized(f);
-        assert_eq!(f.do_step(0.0, 1e-3), OK);
-        f.do_step(0.5, 1e-3)
-    }),
-    ("a communication point that goes back", "does not continue the last step", |f| {
-        initialized(f);
-        assert_eq!(f.do_step(0.0, 1e-3), OK);
-        f.do_step(0.0, 1e-3)
-    }),
+    (
+        "a communication point that jumps",
+        "does not continue the last step",
+        |f| {
+            initialized(f);
+            assert_eq!(f.do_step(0.0, 1e-3), OK);
+            f.do_step(0.5, 1e-3)
+        },
+    ),
+    (
+        "a communication point that goes back",
+        "does not continue the last step",
+        |f| {
+            initialized(f);
+            assert_eq!(f.do_step(0.0, 1e-3), OK);
+            f.do_step(0.0, 1e-3)
+        },
+    ),
     ("a step past the stop time", "after the stop time", |f| {
         initialized(f);
         f.do_step(0.0, 1.5)
@@ -137,11 +157,17 @@ const CASES: &[Case] = &[
         initialized(f);
         f.set_real(&[(Var::F_ext_y, f64::NAN)])
     }),
-    ("fixed parameter E after initialisation", "cannot be set in state `step complete`", |f| {
-        initialized(f);
-        f.set_real(&[(Var::E, 2e11)])
+    (
+        "fixed parameter E after initialisation",
+        "cannot be set in state `step complete`",
+        |f| {
+            initialized(f);
+            f.set_real(&[(Var::E, 2e11)])
+        },
+    ),
+    ("GetReal before initialisation mode", "illegal call sequence", |f| {
+        f.get_real(&[Var::k_s]).0
     }),
-    ("GetReal before initialisation mode", "illegal call sequence", |f| f.get_real(&[Var::k_s]).0),
     ("SetupExperiment after initialisation", "illegal call sequence", |f| {
         initialized(f);
         f.setup(0.0, None)
@@ -150,11 +176,17 @@ const CASES: &[Case] = &[
         in_init_mode(f);
         f.enter()
     }),
-    ("ExitInitializationMode without Enter", "illegal call sequence", |f| f.exit()),
-    ("Terminate before initialisation", "illegal call sequence", |f| f.terminate()),
-    ("stop time before start time", "stopTime = 1 must be finite and >= startTime = 2", |f| {
-        f.setup(2.0, Some(1.0))
+    ("ExitInitializationMode without Enter", "illegal call sequence", |f| {
+        f.exit()
     }),
+    ("Terminate before initialisation", "illegal call sequence", |f| {
+        f.terminate()
+    }),
+    (
+        "stop time before start time",
+        "stopTime = 1 must be finite and >= startTime = 2",
+        |f| f.setup(2.0, Some(1.0)),
+    ),
     ("unknown log category", "unknown log category `logEverything`", |f| {
         let cat = c"logEverything".as_ptr();
         unsafe { fmi2SetDebugLogging(f.c, fmi2True, 1, &cat) }
@@ -163,10 +195,14 @@ const CASES: &[Case] = &[
         initialized(f);
         unsafe { fmi2GetReal(f.c, &Var::y5.vr(), 1, std::ptr::null_mut()) }
     }),
-    ("SetFMUstate with a made-up handle", "is not a state of this instance", |f| {
-        initialized(f);
-        f.set_state(std::ptr::without_provenance_mut(0xdead_0000))
-    }),
+    (
+        "SetFMUstate with a made-up handle",
+        "is not a state of this instance",
+        |f| {
+            initialized(f);
+            f.set_state(std::ptr::without_provenance_mut(0xdead_0000))
+        },
+    ),
     ("corrupt serialized bytes", "checksum mismatch", |f| {
         initialized(f);
         let s = f.get_state();
@@ -185,12 +221,16 @@ const CASES: &[Case] = &[
         initialized(f);
         f.deserialize(&[0x42; 200]).0
     }),
-    ("serialize into a short buffer", "smaller than the serialized state", |f| {
-        initialized(f);
-        let s = f.get_state();
-        let mut buf = [0u8; 10];
-        unsafe { fmi2SerializeFMUstate(f.c, s, buf.as_mut_ptr().cast(), buf.len()) }
-    }),
+    (
+        "serialize into a short buffer",
+        "smaller than the serialized state",
+        |f| {
+            initialized(f);
+            let s = f.get_state();
+            let mut buf = [0u8; 10];
+            unsafe { fmi2SerializeFMUstate(f.c, s, buf.as_mut_ptr().cast(), buf.len()) }
+        },
+    ),
     ("GetDirectionalDerivative", "providesDirectionalDerivative", |f| {
         initialized(f);
         let (mut dv, z) = (0.0, 0.0);
@@ -209,16 +249,24 @@ const CASES: &[Case] = &[
         initialized(f);
         unsafe { fmi2CancelStep(f.c) }
     }),
-    ("GetStatus(fmi2DoStepStatus)", "fmi2DoStepStatus is not available", |f| {
-        initialized(f);
-        let mut s = OK;
-        unsafe { fmi2GetStatus(f.c, 0, &mut s) }
-    }),
-    ("DoStep after an error", "illegal call sequence: not allowed in state `error`", |f| {
-        initialized(f);
-        assert_eq!(f.do_step(0.0, -1.0), ERR);
-        f.do_step(0.0, 1e-3)
-    }),
+    (
+        "GetStatus(fmi2DoStepStatus)",
+        "fmi2DoStepStatus is not available",
+        |f| {
+            initialized(f);
+            let mut s = OK;
+            unsafe { fmi2GetStatus(f.c, 0, &mut s) }
+        },
+    ),
+    (
+        "DoStep after an error",
+        "illegal call sequence: not allowed in state `error`",
+        |f| {
+            initialized(f);
+            assert_eq!(f.do_step(0.0, -1.0), ERR);
+            f.do_step(0.0, 1e-3)
+        },
+    ),
 ];
 
 #[test]
@@ -240,7 +288,12 @@ fn illegal_calls_return_fmi2error_with_a_message() {
         f.init(0.0, Some(1.0));
         assert_eq!(f.do_step(0.0, 1e-3), OK, "{name}: step after reset");
     }
-    assert!(failures.is_empty(), "{} cases failed:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} cases failed:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 #[test]
@@ -250,9 +303,21 @@ fn bad_instantiate_arguments_return_null() {
     let wrong = CString::new("{00000000-0000-0000-0000-000000000000}").unwrap();
     let cases: [(&str, &CStr, i32, Option<&CStr>, &str); 5] = [
         ("wrong GUID", &wrong, cs, None, "does not match this FMU's"),
-        ("Model Exchange", &good, fmi2Type::fmi2ModelExchange as i32, None, "Co-Simulation only"),
+        (
+            "Model Exchange",
+            &good,
+            fmi2Type::fmi2ModelExchange as i32,
+            None,
+            "Co-Simulation only",
+        ),
         ("no such fmuType", &good, 7, None, "fmuType = 7"),
-        ("http resource URI", &good, cs, Some(c"http://example.invalid/r"), "not a file URI"),
+        (
+            "http resource URI",
+            &good,
+            cs,
+            Some(c"http://example.invalid/r"),
+            "not a file URI",
+        ),
         ("empty instance name", &good, cs, None, "instanceName is NULL or empty"),
     ];
     for (name, g, ty, res, needle) in cases {
@@ -314,13 +379,23 @@ fn debug_logging_follows_the_categories() {
     assert_eq!(set(1, &[c"logEvents"]), OK);
     assert_eq!(f.enter(), OK);
     assert_eq!(f.exit(), OK);
-    let events: Vec<_> = f.log.messages().into_iter().filter(|m| m.category == "logEvents").collect();
+    let events: Vec<_> = f
+        .log
+        .messages()
+        .into_iter()
+        .filter(|m| m.category == "logEvents")
+        .collect();
     assert_eq!(events.len(), 1, "{events:?}");
     assert!(events[0].message.contains("initialized at t = 0"));
     // logAll traces every step.
     assert_eq!(set(1, &[c"logAll"]), OK);
     assert_eq!(f.do_step(0.0, 1e-3), OK);
-    assert!(f.log.messages().iter().any(|m| m.category == "logAll" && m.message.contains("fmi2DoStep")));
+    assert!(
+        f.log
+            .messages()
+            .iter()
+            .any(|m| m.category == "logAll" && m.message.contains("fmi2DoStep"))
+    );
     // Everything off: nothing but errors.
     assert_eq!(set(0, &[]), OK);
     let before = f.log.messages().len();

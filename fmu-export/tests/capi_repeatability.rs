@@ -60,7 +60,11 @@ fn reset_restores_the_start_values() {
     f.init(0.0, None);
     let a = f.run(0.0, DT, 0, 50);
     assert_eq!(unsafe { fmi2Reset(f.c) }, fmi2Status::fmi2OK);
-    assert_eq!(f.get_real(&[Var::mu]).0, fmi2Status::fmi2Error, "GetReal is illegal when instantiated");
+    assert_eq!(
+        f.get_real(&[Var::mu]).0,
+        fmi2Status::fmi2Error,
+        "GetReal is illegal when instantiated"
+    );
     assert_eq!(unsafe { fmi2Reset(f.c) }, fmi2Status::fmi2OK);
     assert_eq!(f.setup(0.0, None), fmi2Status::fmi2OK);
     assert_eq!(f.enter(), fmi2Status::fmi2OK);

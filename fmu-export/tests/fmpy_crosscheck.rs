@@ -118,7 +118,11 @@ fn compare(what: &str, got: &[Vec<f64>], want: &[Vec<f64>]) -> (f64, usize) {
     let mut worst = 0.0f64;
     let mut differ = 0;
     for (j, v) in vars.iter().enumerate() {
-        let scale = want.iter().map(|r| r[j].abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+        let scale = want
+            .iter()
+            .map(|r| r[j].abs())
+            .fold(0.0, f64::max)
+            .max(f64::MIN_POSITIVE);
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
             if g[j].to_bits() != w[j].to_bits() {
                 differ += 1;
@@ -141,19 +145,32 @@ fn compare(what: &str, got: &[Vec<f64>], want: &[Vec<f64>]) -> (f64, usize) {
 fn check_archive(fmu: &Path, dir: &Path) {
     use std::io::Read;
     let mut zip = zip::ZipArchive::new(std::fs::File::open(fmu).unwrap()).unwrap();
-    let mut names: Vec<String> = zip.file_names().map(str::to_owned).collect();
+    let mut names: Vec<String> = (0..zip.len())
+        .map(|i| zip.by_index(i).unwrap().name().unwrap().to_string())
+        .collect();
     names.sort();
     assert_eq!(
         names,
-        ["binaries/linux64/RotorContact.so", "documentation/index.html", "modelDescription.xml"]
+        [
+            "binaries/linux64/RotorContact.so",
+            "documentation/index.html",
+            "modelDescription.xml"
+        ]
     );
     let mut xml = String::new();
-    zip.by_name("modelDescription.xml").unwrap().read_to_string(&mut xml).unwrap();
+    zip.by_name("modelDescription.xml")
+        .unwrap()
+        .read_to_string(&mut xml)
+        .unwrap();
     assert_eq!(xml, fmu_export::model_description().to_xml());
     assert!(xml.contains(&format!("guid=\"{}\"", fmu_export::guid())));
     let again = dir.join("again.fmu");
     run(Command::new(env!("CARGO_BIN_EXE_pack-fmu")).arg("--out").arg(&again));
-    assert_eq!(std::fs::read(fmu).unwrap(), std::fs::read(&again).unwrap(), "packing is not reproducible");
+    assert_eq!(
+        std::fs::read(fmu).unwrap(),
+        std::fs::read(&again).unwrap(),
+        "packing is not reproducible"
+    );
 }
 
 #[test]
@@ -165,7 +182,10 @@ fn fmpy_validates_simulates_and_wraps_the_fmu() {
     let fmu = dir.join("RotorContact.fmu");
 
     let printed = run(Command::new(env!("CARGO_BIN_EXE_pack-fmu")).arg("--out").arg(&fmu));
-    assert!(printed.contains(&*fmu.to_string_lossy()), "pack-fmu did not print the path: {printed}");
+    assert!(
+        printed.contains(&*fmu.to_string_lossy()),
+        "pack-fmu did not print the path: {printed}"
+    );
 
     check_archive(&fmu, &dir);
 
@@ -196,7 +216,10 @@ fn fmpy_validates_simulates_and_wraps_the_fmu() {
     // and the same states as the 1 ms run at the common times
     for (i, t) in t100.iter().enumerate() {
         let k = (t / 1e-3).round() as usize;
-        assert_eq!(fmpy_100ms[i], fmpy_1ms[k], "t = {t}: 0.1 s run differs from the 1 ms run");
+        assert_eq!(
+            fmpy_100ms[i], fmpy_1ms[k],
+            "t = {t}: 0.1 s run differs from the 1 ms run"
+        );
     }
 
     let (tc, container) = read_csv(&dir.join("container_1ms.csv"));

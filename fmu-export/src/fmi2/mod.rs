@@ -250,7 +250,14 @@ impl Function {
             }
             m
         }
-        const AFTER_INIT: u16 = mask(&[InitializationMode, StepComplete, StepFailed, StepCanceled, Terminated, Error]);
+        const AFTER_INIT: u16 = mask(&[
+            InitializationMode,
+            StepComplete,
+            StepFailed,
+            StepCanceled,
+            Terminated,
+            Error,
+        ]);
         const ANY_BUT_PROGRESS: u16 = mask(&[
             Instantiated,
             InitializationMode,

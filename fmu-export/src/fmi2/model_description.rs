@@ -364,8 +364,8 @@ impl ModelDescription {
                     return Err(err(v, "the independent variable must not have a start value".into()));
                 }
             }
-            let needs_start = v.causality == C::Input
-                || matches!(v.effective_initial(), Some(Initial::Exact | Initial::Approx));
+            let needs_start =
+                v.causality == C::Input || matches!(v.effective_initial(), Some(Initial::Exact | Initial::Approx));
             let forbids_start = v.effective_initial() == Some(Initial::Calculated);
             if needs_start && !v.ty.has_start() {
                 return Err(err(v, "a start value is required".into()));
@@ -458,7 +458,11 @@ impl ModelDescription {
         ] {
             let _ = writeln!(x, "    {name}=\"{value}\"");
         }
-        let _ = writeln!(x, "    maxOutputDerivativeOrder=\"{}\"/>", cs.max_output_derivative_order);
+        let _ = writeln!(
+            x,
+            "    maxOutputDerivativeOrder=\"{}\"/>",
+            cs.max_output_derivative_order
+        );
         if !self.units.is_empty() {
             x.push_str("  <UnitDefinitions>\n");
             for u in &self.units {
@@ -643,7 +647,14 @@ pub fn real(v: f64) -> String {
 mod tests {
     use super::*;
 
-    fn var(name: &str, vr: u32, c: Causality, v: Variability, i: Option<Initial>, start: Option<f64>) -> ScalarVariable {
+    fn var(
+        name: &str,
+        vr: u32,
+        c: Causality,
+        v: Variability,
+        i: Option<Initial>,
+        start: Option<f64>,
+    ) -> ScalarVariable {
         ScalarVariable {
             name: name.into(),
             value_reference: vr,
@@ -690,7 +701,17 @@ mod tests {
 
     #[test]
     fn real_formatting_round_trips() {
-        for v in [0.0, 1e-5, 0.1, 1.55e-3, 1.9e11, 219.91148575128552, -3.5, 1e300, 5e-324] {
+        for v in [
+            0.0,
+            1e-5,
+            0.1,
+            1.55e-3,
+            1.9e11,
+            35.0 * std::f64::consts::TAU,
+            -3.5,
+            1e300,
+            5e-324,
+        ] {
             let s = real(v);
             assert_eq!(s.parse::<f64>().unwrap().to_bits(), v.to_bits(), "{s}");
         }
@@ -730,7 +751,14 @@ mod tests {
                 var("a", 1, C::Input, V::Continuous, None, Some(0.0)),
                 var("b", 1, C::Input, V::Continuous, None, Some(0.0)),
             ],
-            vec![var("p", 1, C::Parameter, V::Fixed, Some(Initial::Calculated), Some(1.0))],
+            vec![var(
+                "p",
+                1,
+                C::Parameter,
+                V::Fixed,
+                Some(Initial::Calculated),
+                Some(1.0),
+            )],
         ];
         for vars in bad {
             assert!(md(vars.clone()).validate().is_err(), "{vars:?}");
@@ -739,7 +767,14 @@ mod tests {
 
     #[test]
     fn guid_is_a_hash_of_the_content() {
-        let a = md(vec![var("p", 1, Causality::Parameter, Variability::Fixed, None, Some(1.0))]);
+        let a = md(vec![var(
+            "p",
+            1,
+            Causality::Parameter,
+            Variability::Fixed,
+            None,
+            Some(1.0),
+        )]);
         let mut b = a.clone();
         assert_eq!(a.content_guid(), b.content_guid());
         b.variables[0].ty = VariableType::Real {

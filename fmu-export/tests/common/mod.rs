@@ -86,7 +86,12 @@ pub struct Fmu {
 impl Fmu {
     /// Instantiates with the right GUID; panics if that fails.
     pub fn new(name: &str) -> Fmu {
-        match Self::try_new(name, &guid(), fmi2Type::fmi2CoSimulation as i32, Some(c"file:///tmp/resources")) {
+        match Self::try_new(
+            name,
+            &guid(),
+            fmi2Type::fmi2CoSimulation as i32,
+            Some(c"file:///tmp/resources"),
+        ) {
             Ok(f) => f,
             Err(log) => panic!("fmi2Instantiate failed: {:?}", log.messages()),
         }
@@ -148,12 +153,27 @@ impl Fmu {
         assert_eq!(s, fmi2Status::fmi2OK);
         let mut x = x.into_iter();
         vars.iter()
-            .map(|v| if *v == Var::contact { f64::from(b) } else { x.next().unwrap() })
+            .map(|v| {
+                if *v == Var::contact {
+                    f64::from(b)
+                } else {
+                    x.next().unwrap()
+                }
+            })
             .collect()
     }
 
     pub fn setup(&self, start: f64, stop: Option<f64>) -> fmi2Status {
-        unsafe { fmi2SetupExperiment(self.c, fmi2False, 0.0, start, i32::from(stop.is_some()), stop.unwrap_or(0.0)) }
+        unsafe {
+            fmi2SetupExperiment(
+                self.c,
+                fmi2False,
+                0.0,
+                start,
+                i32::from(stop.is_some()),
+                stop.unwrap_or(0.0),
+            )
+        }
     }
 
     pub fn enter(&self) -> fmi2Status {
@@ -186,7 +206,12 @@ impl Fmu {
         let mut t = t0 + from as f64 * dt;
         for n in from..to {
             let next = t0 + (n + 1) as f64 * dt;
-            assert_eq!(self.do_step(t, next - t), fmi2Status::fmi2OK, "{:?}", self.log.messages());
+            assert_eq!(
+                self.do_step(t, next - t),
+                fmi2Status::fmi2OK,
+                "{:?}",
+                self.log.messages()
+            );
             t = next;
             rows.push(self.outputs());
         }
@@ -205,7 +230,10 @@ impl Fmu {
 
     pub fn serialize(&self, s: fmi2FMUstate) -> Vec<u8> {
         let mut n = 0usize;
-        assert_eq!(unsafe { fmi2SerializedFMUstateSize(self.c, s, &mut n) }, fmi2Status::fmi2OK);
+        assert_eq!(
+            unsafe { fmi2SerializedFMUstateSize(self.c, s, &mut n) },
+            fmi2Status::fmi2OK
+        );
         let mut bytes = vec![0u8; n];
         assert_eq!(
             unsafe { fmi2SerializeFMUstate(self.c, s, bytes.as_mut_ptr().cast(), n) },
