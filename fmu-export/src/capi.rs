@@ -787,3 +787,33 @@ const _: sys::fmi2GetRealStatusTYPE = fmi2GetRealStatus;
 const _: sys::fmi2GetIntegerStatusTYPE = fmi2GetIntegerStatus;
 const _: sys::fmi2GetBooleanStatusTYPE = fmi2GetBooleanStatus;
 const _: sys::fmi2GetStringStatusTYPE = fmi2GetStringStatus;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+
+    #[test]
+    fn a_panic_becomes_fmi2fatal_with_a_message() {
+        let seen: Arc<Mutex<Vec<(Status, String)>>> = Arc::default();
+        let sink_seen = Arc::clone(&seen);
+        let sink: LogSink = Box::new(move |s, _, m| sink_seen.lock().unwrap().push((s, m.to_owned())));
+        let handle = next_handle();
+        registry().insert(handle, Arc::new(Mutex::new(Instance::new("p", sink, false))));
+        let c = pointer_of(handle);
+        let status = with_instance(c, Function::DoStep, |_| panic!("boom in the model"));
+        assert_eq!(status, fmi2Status::fmi2Fatal);
+        let log = seen.lock().unwrap().clone();
+        assert!(
+            log.iter()
+                .any(|(s, m)| *s == Status::fmi2Fatal && m.contains("fmi2DoStep: internal error (panic): boom")),
+            "{log:?}"
+        );
+        // The instance is fatal now: every call but fmi2FreeInstance fails.
+        // SAFETY: plain values only.
+        assert_eq!(unsafe { fmi2Reset(c) }, fmi2Status::fmi2Error);
+        // SAFETY: as above.
+        unsafe { fmi2FreeInstance(c) };
+        assert!(!registry().contains_key(&handle));
+    }
+}

@@ -114,14 +114,27 @@ pub struct Instance<S: Simulator> {
 }
 
 impl<S: Simulator> Instance<S> {
-    /// A new instance in the instantiated state. `logging_on` enables all
-    /// log categories (messages of `fmi2Error` and `fmi2Fatal` are sent
-    /// whatever the settings: a master needs them to make sense of a status).
+    /// A new instance in the instantiated state. `logging_on` enables the
+    /// debug categories (`logEvents`, `logAll`, …). Messages that explain a
+    /// status other than `fmi2OK` are on from the start: `logStatusWarning`
+    /// and `logStatusDiscard` until `fmi2SetDebugLogging` switches them off,
+    /// `fmi2Error` and `fmi2Fatal` always, since a master needs them to make
+    /// sense of the status.
     pub fn new(name: &str, sink: LogSink, logging_on: bool) -> Self {
+        let enabled = LogCategory::ALL.map(|c| {
+            logging_on
+                || matches!(
+                    c,
+                    LogCategory::StatusWarning
+                        | LogCategory::StatusDiscard
+                        | LogCategory::StatusError
+                        | LogCategory::StatusFatal
+                )
+        });
         let me = Self {
             name: name.to_owned(),
             sink,
-            enabled: [logging_on; LogCategory::ALL.len()],
+            enabled,
             state: SlaveState::Instantiated,
             values: Values::start(),
             sim: None,

@@ -105,3 +105,47 @@ fn two_instances_on_two_threads_match_each_alone() {
     let fc = common::output_vars().iter().position(|v| *v == Var::Fc_y).unwrap();
     assert!(alone_a.iter().zip(&alone_b).any(|(a, b)| a[fc] != b[fc]));
 }
+
+#[test]
+fn a_diverging_step_is_discarded_and_the_model_kept() {
+    // A held contact force is unstable in contact when the contact period
+    // is short against the internal step (docs/reading.md): with a 1000
+    // times stiffer stator and a 1 ms step the state overflows soon after
+    // the first contact.
+    let f = Fmu::new("diverging");
+    assert_eq!(
+        f.set_real(&[(Var::internal_step, 1e-3), (Var::k_s, 1e3)]),
+        fmi2Status::fmi2OK
+    );
+    f.init(0.0, None);
+    let mut t = 0.0;
+    let status = loop {
+        let next = t + 1e-3;
+        let s = f.do_step(t, next - t);
+        if s != fmi2Status::fmi2OK || t > 5.0 {
+            break s;
+        }
+        t = next;
+    };
+    assert_eq!(status, fmi2Status::fmi2Discard, "no divergence by t = {t}");
+    assert!(t > 0.4, "diverged already at {t}");
+    let messages = f.log.messages();
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.status == fmi2Status::fmi2Discard && m.message.contains("is not finite")),
+        "{messages:?}"
+    );
+    let (mut last, mut terminated) = (f64::NAN, 0);
+    assert_eq!(unsafe { fmi2GetRealStatus(f.c, 2, &mut last) }, fmi2Status::fmi2OK);
+    assert_eq!(
+        unsafe { fmi2GetBooleanStatus(f.c, 3, &mut terminated) },
+        fmi2Status::fmi2OK
+    );
+    assert_eq!(last, t);
+    assert_eq!(terminated, fmi2True);
+    // The outputs are those at the start of the failed step, all finite.
+    assert!(f.outputs().iter().all(|x| x.is_finite()));
+    // In the step-failed state DoStep is illegal and Terminate is fine.
+    assert_eq!(f.do_step(t, 1e-3), fmi2Status::fmi2Error);
+}
