@@ -12,6 +12,7 @@ mod model;
 pub mod presets;
 mod speed;
 mod truth;
+pub mod whirl;
 
 pub use config::{
     BeamElement, Bearing, ContactPlane, Disk, ExternalForce, Gravity, Rayleigh, RotorConfig, SlipVelocity,
@@ -23,4 +24,5 @@ pub use error::ModelError;
 pub use linear::LinearMethod;
 pub use model::{InputLayout, Rotor};
 pub use presets::Table1Reading;
-pub use truth::{InitialCondition, TruthIntegrator, TruthSettings, TruthState, TruthStats};
+pub use truth::{InitialCondition, TruthIntegrator, TruthSettings, TruthState};
+pub use whirl::{Rub, Whirl, WhirlSummary, WhirlWindow};

@@ -38,6 +38,13 @@ const AREA_THIN: f64 = 31_416e-6;
 const J_THICK: f64 = 2.01e9 * 1e-12;
 const J_THIN: f64 = 7.85e7 * 1e-12;
 
+/// The paper's sensor nodes: displacements y and x of nodes 2 and 8 are
+/// measured (Figure 1a, eq. 32).
+pub const PAPER_SENSOR_NODES: [usize; 2] = [2, 8];
+
+/// The paper's contact node (Section 2.2).
+pub const PAPER_CONTACT_NODE: usize = 5;
+
 /// Rotor radius at node 5 (m), from the area of elements 4 and 5:
 /// √(159,043 mm² / π) = 225 mm. Not in Table 1 (`docs/reading.md`).
 pub const PAPER_ROTOR_RADIUS: f64 = 0.225;

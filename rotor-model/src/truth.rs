@@ -117,13 +117,6 @@ pub struct TruthState {
     pub first_contact: Option<f64>,
 }
 
-/// Counters of a run (asserted exactly in tests).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct TruthStats {
-    /// Sub-steps taken.
-    pub steps: u64,
-}
-
 /// The truth integrator. See the module docs.
 #[derive(Debug, Clone)]
 pub struct TruthIntegrator {
@@ -320,6 +313,13 @@ impl TruthIntegrator {
     /// (k_s, μ) of contact plane `plane`.
     pub fn contact_parameters(&self, plane: usize) -> [f64; 2] {
         self.state.contact_params[plane]
+    }
+
+    /// True if every coordinate of the state is finite (a run that blew up,
+    /// for example with an internal step far too long for the contact
+    /// stiffness, is not).
+    pub fn is_finite(&self) -> bool {
+        self.q.iter().all(|v| v.is_finite())
     }
 
     /// The full physical state η at the current grid point.
