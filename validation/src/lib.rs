@@ -1,1 +1,67 @@
+#![doc = include_str!("../README.md")]
 #![forbid(unsafe_code)]
+
+mod readings;
+mod regime;
+
+pub use readings::{
+    EigenRow, PaperCriteria, Reading, ReadingOutcome, eigenfrequency_table, reading_grid, run_reading, score,
+};
+pub use regime::{RegimeCell, RegimeMap, RegimeSettings, run_regime_map};
+
+/// Runs the paper's run-up (eq. 43) for `duration` seconds with the truth
+/// integrator and returns the whirl of the last second, the first contact
+/// time and the largest contact force of the last second.
+pub fn run_up_summary(
+    rotor: &rotor_model::Rotor,
+    settings: rotor_model::TruthSettings,
+    duration: f64,
+    sample: f64,
+) -> Result<RunSummary, rotor_model::ModelError> {
+    let mut sim = rotor_model::TruthIntegrator::new(rotor, settings)?;
+    let window_start = (duration - 1.0).max(0.0);
+    let mut window = rotor_model::WhirlWindow::new(window_start, 1.0);
+    let mut max_force: f64 = 0.0;
+    let mut max_radial: f64 = 0.0;
+    let n = (duration / sample).round() as u64;
+    for i in 1..=n {
+        sim.advance_to(i as f64 * sample);
+        if !sim.is_finite() {
+            return Ok(RunSummary {
+                whirl: None,
+                first_contact: sim.first_contact_time(),
+                max_force_last_second: f64::INFINITY,
+                max_radial_last_second: f64::INFINITY,
+                blew_up_at: Some(sim.time()),
+            });
+        }
+        let f = sim.contact_forces().first().copied().unwrap_or_default();
+        window.push(sim.time(), sim.whirl_angle(), f.in_contact);
+        if sim.time() >= window_start {
+            max_force = max_force.max(f.fy.hypot(f.fx));
+            max_radial = max_radial.max(f.radial);
+        }
+    }
+    Ok(RunSummary {
+        whirl: window.summary(),
+        first_contact: sim.first_contact_time(),
+        max_force_last_second: max_force,
+        max_radial_last_second: max_radial,
+        blew_up_at: None,
+    })
+}
+
+/// What a run-up gives.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RunSummary {
+    /// Whirl over the last second (`None` if the run blew up).
+    pub whirl: Option<rotor_model::WhirlSummary>,
+    /// First contact time in s.
+    pub first_contact: Option<f64>,
+    /// Largest |F_c| over the last second in N.
+    pub max_force_last_second: f64,
+    /// Largest d5 over the last second in m.
+    pub max_radial_last_second: f64,
+    /// Time at which the state stopped being finite, if it did.
+    pub blew_up_at: Option<f64>,
+}
