@@ -98,4 +98,34 @@ pub enum EkfError {
         /// The dimension it must be below.
         dim: usize,
     },
+
+    /// A setting is out of its allowed range. `name` is the setting's path
+    /// as in a TOML file, e.g. `sensor_nodes[1]`.
+    #[error("invalid setting `{name}` = {value}: {reason}")]
+    BadSetting {
+        /// Path of the setting.
+        name: String,
+        /// The offending value, as text.
+        value: String,
+        /// What is allowed.
+        reason: &'static str,
+    },
+
+    /// Estimator settings could not be parsed from TOML (syntax, unknown key,
+    /// wrong type).
+    #[error("cannot read estimator settings: {0}")]
+    Toml(String),
+
+    /// The rotor model rejected its input.
+    #[error(transparent)]
+    Model(#[from] rotor_model::ModelError),
+
+    /// A measurement CSV file is malformed.
+    #[error("measurement CSV, line {line}: {reason}")]
+    Csv {
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
 }

@@ -108,6 +108,20 @@ pub struct Stats {
     pub updates: u64,
     /// Measurements skipped because they were not finite.
     pub skipped_measurements: u64,
+    /// State entries moved onto a bound by [`Ekf::set_bounds`]'s clamp.
+    pub clamped_entries: u64,
+}
+
+/// Bounds `lower <= x[index] <= upper` on one state entry, enforced by
+/// clamping after each update (see [`Ekf::set_bounds`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateBound {
+    /// State index.
+    pub index: usize,
+    /// Lower bound (may be `-inf`).
+    pub lower: f64,
+    /// Upper bound (may be `+inf`).
+    pub upper: f64,
 }
 
 /// Extended Kalman filter with the Joseph-form update (eqs. 36–41), over a
@@ -126,6 +140,7 @@ pub struct Ekf<P, M, B> {
     step: u64,
     stats: Stats,
     diverged: Option<Divergence>,
+    bounds: Vec<StateBound>,
     // Per-step results.
     innovation: DVector<f64>,
     s: DMatrix<f64>,
@@ -238,6 +253,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             step: 0,
             stats: Stats::default(),
             diverged: None,
+            bounds: Vec::new(),
             innovation: DVector::zeros(m),
             s: DMatrix::zeros(m, m),
             gain: DMatrix::zeros(n, m),
@@ -421,9 +437,56 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         }
         std::mem::swap(&mut self.x, &mut self.x_next);
         std::mem::swap(&mut self.p, &mut self.p_next);
+        for b in &self.bounds {
+            let v = self.x[b.index];
+            let c = v.clamp(b.lower, b.upper);
+            if c != v {
+                self.x[b.index] = c;
+                self.stats.clamped_entries += 1;
+            }
+        }
         self.stats.updates += 1;
         self.nis = Some(nis);
         Ok(StepStatus::Updated { nis })
+    }
+
+    /// Bounds on state entries, enforced after every completed update by
+    /// clamping the estimate (P is left unchanged). This is the simple
+    /// projection the issue allows until a proper constrained update exists;
+    /// it keeps, for example, `k_s >= 0` and `0 <= μ <= μ_max`. Replaces
+    /// earlier bounds and clamps the current estimate at once.
+    ///
+    /// # Errors
+    /// [`EkfError::IndexOutOfRange`] for an index outside the state;
+    /// [`EkfError::BadSetting`] for a NaN bound or `lower > upper`.
+    pub fn set_bounds(&mut self, bounds: Vec<StateBound>) -> Result<(), EkfError> {
+        let n = self.x.len();
+        for b in &bounds {
+            if b.index >= n {
+                return Err(EkfError::IndexOutOfRange {
+                    what: "bounded state",
+                    index: b.index,
+                    dim: n,
+                });
+            }
+            if b.lower.is_nan() || b.upper.is_nan() || b.lower > b.upper {
+                return Err(EkfError::BadSetting {
+                    name: format!("bounds of state {}", b.index),
+                    value: format!("[{}, {}]", b.lower, b.upper),
+                    reason: "lower <= upper, neither NaN",
+                });
+            }
+        }
+        for b in &bounds {
+            self.x[b.index] = self.x[b.index].clamp(b.lower, b.upper);
+        }
+        self.bounds = bounds;
+        Ok(())
+    }
+
+    /// The bounds set by [`Ekf::set_bounds`].
+    pub fn bounds(&self) -> &[StateBound] {
+        &self.bounds
     }
 
     /// One filter step: [`Ekf::predict`], then [`Ekf::update`] with `z`.

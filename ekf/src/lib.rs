@@ -4,19 +4,28 @@
 
 mod backend;
 mod error;
+mod estimator;
 mod filter;
 mod linalg;
 mod model;
+mod offline;
+mod rotor_process;
 pub mod samples;
+pub mod scenario;
+mod settings;
 mod validate;
 
 pub use backend::{Backend, DenseBackend, Jacobian, Observation, StructuredBackend};
 pub use error::EkfError;
-pub use filter::{Divergence, Ekf, FilterSetup, Stage, Stats, StepStatus};
+pub use estimator::{ContactEstimate, ContactForceEstimator};
+pub use filter::{Divergence, Ekf, FilterSetup, Stage, StateBound, Stats, StepStatus};
 pub use linalg::{DenseKernels, Faer, Nalgebra, Op};
 pub use model::{
     JacobianStructure, LinearMeasurement, MeasurementModel, MeasurementStructure, ProcessModel, SelectionMeasurement,
 };
+pub use offline::{EstimateRecord, MeasurementRecord, estimates_to_csv, parse_measurements};
+pub use rotor_process::RotorProcess;
+pub use settings::{EstimatorSettings, InputHold, PAPER_SIGMA_ETA};
 pub use validate::{PSD_FACTOR, SYMMETRY_RTOL, diagonal_covariance, isotropic_covariance};
 
 /// Dense back end on nalgebra's products: the literal reference.

@@ -48,7 +48,8 @@ fn matches_textbook<B: Backend + Default>() {
                 Stats {
                     predictions: 40,
                     updates: 40,
-                    skipped_measurements: 0
+                    skipped_measurements: 0,
+                    clamped_entries: 0
                 }
             );
             assert_eq!(filter.step_index(), 40);
@@ -135,7 +136,8 @@ fn non_finite_measurement_skips_update<B: Backend + Default>() {
         Stats {
             predictions: 6,
             updates: 4,
-            skipped_measurements: 2
+            skipped_measurements: 2,
+            clamped_entries: 0
         }
     );
 }
@@ -219,7 +221,8 @@ fn non_finite_state_is_divergence<B: Backend + Default>() {
         Stats {
             predictions: 3,
             updates: 3,
-            skipped_measurements: 0
+            skipped_measurements: 0,
+            clamped_entries: 0
         }
     );
 }
@@ -281,7 +284,8 @@ fn indefinite_innovation_covariance_is_divergence<B: Backend + Default>() {
         Stats {
             predictions: 1,
             updates: 0,
-            skipped_measurements: 0
+            skipped_measurements: 0,
+            clamped_entries: 0
         }
     );
 }
@@ -469,7 +473,8 @@ fn bad_input_is_rejected<B: Backend + Default>() {
         Stats {
             predictions: 1,
             updates: 0,
-            skipped_measurements: 0
+            skipped_measurements: 0,
+            clamped_entries: 0
         }
     );
 }

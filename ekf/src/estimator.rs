@@ -1,0 +1,187 @@
+//! The paper's contact-force estimator (Section 3): an EKF on the augmented
+//! rotor model with the displacement sensors, and the force estimate of
+//! eq. (42).
+
+use nalgebra::{DMatrix, DVector};
+use rotor_model::Rotor;
+use rotor_model::contact::contact_force;
+use rotor_model::fe::{dof_x, dof_y};
+
+use crate::rotor_process::RotorProcess;
+use crate::settings::EstimatorSettings;
+use crate::{Backend, Ekf, EkfError, FilterSetup, SelectionMeasurement, StateBound, StepStatus, StructuredFaer};
+
+/// The estimate at one contact plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactEstimate {
+    /// 1-based node of the plane.
+    pub node: usize,
+    /// Estimated radial displacement d̂ (eq. 34), m.
+    pub radial: f64,
+    /// Θ̂: whether d̂ >= r0 (eq. 35).
+    pub in_contact: bool,
+    /// Estimated stiffness factor k̂_s.
+    pub k_s: f64,
+    /// Estimated friction coefficient μ̂.
+    pub mu: f64,
+    /// Estimated contact force, y component (eq. 42), N.
+    pub fy: f64,
+    /// Estimated contact force, x component (eq. 42), N.
+    pub fx: f64,
+}
+
+/// The contact-force estimator: [`RotorProcess`] and the sensor selection
+/// in an [`Ekf`] on back end `B` (default: [`StructuredFaer`]).
+#[derive(Debug)]
+pub struct ContactForceEstimator<B: Backend = StructuredFaer> {
+    filter: Ekf<RotorProcess, SelectionMeasurement, B>,
+    settings: EstimatorSettings,
+    channels: Vec<String>,
+}
+
+impl<B: Backend> ContactForceEstimator<B> {
+    /// Builds the estimator for `rotor` (its contact planes are the ones
+    /// estimated; its configured `k_s`, μ are *not* used) with `settings`.
+    ///
+    /// The augmented state is `[η; k_s,1; μ_1; …]`; `x̂₀ = [0; initial_ks;
+    /// initial_mu; …]`; `P0`, `Q` are diagonal with the settings' variances;
+    /// `R = σ_r² I`. Sensors measure `y` and `x` of each sensor node, in that
+    /// order (eq. 32). Known inputs: unbalance and gravity; an external
+    /// force configured on the rotor is unknown to the estimator and taken
+    /// as zero.
+    ///
+    /// # Errors
+    /// [`EkfError::BadSetting`] / [`EkfError::NonPositiveSigma`] for invalid
+    /// settings (including sensors at nodes that do not exist),
+    /// [`EkfError::Model`] if the discretisation fails.
+    pub fn new(rotor: &Rotor, settings: EstimatorSettings, backend: B) -> Result<Self, EkfError> {
+        let process = RotorProcess::new(rotor, &settings)?;
+        let n_eta = process.n_mechanical();
+        let n_dof = n_eta / 2;
+        let planes = process.planes().len();
+        let n = n_eta + 2 * planes;
+        let mut indices = Vec::new();
+        let mut channels = Vec::new();
+        for &node in &settings.sensor_nodes {
+            indices.extend([dof_y(node), dof_x(node)]);
+            channels.extend([format!("y{node}"), format!("x{node}")]);
+        }
+        let m = indices.len();
+        let mut q = DVector::zeros(n);
+        let mut p0 = DVector::zeros(n);
+        let mut x0 = DVector::zeros(n);
+        for i in 0..n_dof {
+            q[i] = settings.sigma_displacement.powi(2);
+            q[n_dof + i] = settings.sigma_velocity.powi(2);
+            p0[i] = settings.p0_displacement;
+            p0[n_dof + i] = settings.p0_velocity;
+        }
+        for p in 0..planes {
+            let i = n_eta + 2 * p;
+            q[i] = settings.sigma_ks.powi(2);
+            q[i + 1] = settings.sigma_mu.powi(2);
+            p0[i] = settings.p0_ks;
+            p0[i + 1] = settings.p0_mu;
+            x0[i] = settings.initial_ks;
+            x0[i + 1] = settings.initial_mu;
+        }
+        let setup = FilterSetup {
+            x0,
+            p0: DMatrix::from_diagonal(&p0),
+            q: DMatrix::from_diagonal(&q),
+            r: DMatrix::identity(m, m) * settings.sigma_r.powi(2),
+        };
+        let measurement = SelectionMeasurement::new(n, indices);
+        let mut filter = Ekf::new(process, measurement, setup, backend)?;
+        if settings.clamp_parameters {
+            let bounds = (0..planes)
+                .flat_map(|p| {
+                    let i = n_eta + 2 * p;
+                    [
+                        StateBound {
+                            index: i,
+                            lower: 0.0,
+                            upper: settings.ks_max,
+                        },
+                        StateBound {
+                            index: i + 1,
+                            lower: 0.0,
+                            upper: settings.mu_max,
+                        },
+                    ]
+                })
+                .collect();
+            filter.set_bounds(bounds)?;
+        }
+        Ok(Self {
+            filter,
+            settings,
+            channels,
+        })
+    }
+
+    /// One sample: predict to `t_{k+1}` and update with the measurement
+    /// `z = (y, x of each sensor node)` taken at `t_{k+1}`.
+    ///
+    /// # Errors
+    /// [`EkfError::DimensionMismatch`] if `z` has the wrong length.
+    pub fn step(&mut self, z: &[f64]) -> Result<StepStatus, EkfError> {
+        self.filter.step(z)
+    }
+
+    /// Prediction only (a missing sample).
+    ///
+    /// # Errors
+    /// As [`Ekf::predict`].
+    pub fn predict(&mut self) -> Result<StepStatus, EkfError> {
+        self.filter.predict()
+    }
+
+    /// Time of the current estimate, `k t_s`.
+    pub fn time(&self) -> f64 {
+        self.filter.process().time(self.filter.step_index())
+    }
+
+    /// Names of the measurement channels, e.g. `["y2", "x2", "y8", "x8"]`.
+    pub fn channels(&self) -> &[String] {
+        &self.channels
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &EstimatorSettings {
+        &self.settings
+    }
+
+    /// The underlying filter (state, covariance, innovation, NIS, stats).
+    pub fn filter(&self) -> &Ekf<RotorProcess, SelectionMeasurement, B> {
+        &self.filter
+    }
+
+    /// Estimates at every contact plane from the current `ζ̂` (eqs. 34, 35
+    /// and 42): the force is eq. (7) at the estimated displacement, velocity,
+    /// `k̂_s`, `μ̂` and the known Ω.
+    pub fn contact_estimates(&self) -> Vec<ContactEstimate> {
+        let process = self.filter.process();
+        let x = self.filter.state();
+        let omega = process.omega(self.time());
+        process
+            .planes()
+            .iter()
+            .enumerate()
+            .map(|(p, plane)| {
+                let i = process.parameter_index(p);
+                let (k_s, mu) = (x[i], x[i + 1]);
+                let f = contact_force(plane, process.node_motion(x, plane.node), omega, k_s, mu);
+                ContactEstimate {
+                    node: plane.node,
+                    radial: f.radial,
+                    in_contact: f.in_contact,
+                    k_s,
+                    mu,
+                    fy: f.fy,
+                    fx: f.fx,
+                }
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,390 @@
+//! The paper's augmented process model (eqs. 17–30) on a `rotor-model`
+//! rotor, with optional sub-steps.
+//!
+//! ```text
+//! ζ = [η; k_s,1; μ_1; …; k_s,p; μ_p]                     (18), one pair per plane
+//! sub-step j of h = t_s / N, t_j = k t_s + j h:
+//!   F_c  = Θ F_c(y, x, ẏ, ẋ, Ω(t_j); k_s, μ)            (7), Θ and Γ from the current estimate (34)–(35)
+//!   η   ← Φ_h η + Γ_h u(t_j) + Γ_h,c F_c                   (17) with N d ϱ = Γ_c F_c
+//!   F_j  = ∂(sub-step)/∂ζ = blockdiag(Φ_h, I) + D_j E_Jᵀ   (20)–(22), Θ, Γ frozen
+//!          D_j[:, (y, x, k_s, μ)] = [Γ_h,c ∂F_c/∂(y, x, k_s, μ); 0]   (23)–(30)
+//! Λ_k = F_{N-1} ⋯ F_1 F_0                                  product of the sub-step Jacobians
+//! ```
+//!
+//! With `N = 1` this is the paper's eq. (17)–(20) exactly, and the Jacobian
+//! is declared as [`JacobianStructure::BasePlusColumns`] (base
+//! `blockdiag(A_d, I)`, correction in the 4 columns of each plane). With
+//! `N > 1` the product is dense ([`JacobianStructure::Dense`]). Runs of
+//! sub-steps without contact are applied as one precomputed power of
+//! `Φ_h`, so a sample without contact costs no matrix product, and one in
+//! contact costs one `n × n` product per contact sub-step.
+
+use nalgebra::{DMatrix, DVector};
+use rotor_model::contact::{NodeMotion, contact_force, contact_jacobian};
+use rotor_model::fe::{dof_x, dof_y};
+use rotor_model::{ContactPlane, Rotor, SpeedProfile, discretize_polynomial};
+
+use crate::linalg::{DenseKernels, Faer, Op};
+use crate::settings::{EstimatorSettings, InputHold};
+use crate::{EkfError, JacobianStructure, ProcessModel};
+
+/// The augmented rotor process model; see the module docs. Built by
+/// [`crate::ContactForceEstimator::new`], or directly.
+#[derive(Debug, Clone)]
+pub struct RotorProcess {
+    rotor: Rotor,
+    planes: Vec<ContactPlane>,
+    speed: SpeedProfile,
+    n_dof: usize,
+    n_eta: usize,
+    n: usize,
+    sample_time: f64,
+    substeps: usize,
+    h: f64,
+    hold: InputHold,
+    phi: DMatrix<f64>,
+    gamma0: DMatrix<f64>,
+    /// Γ_1..Γ_3 restricted to the unbalance columns (Hermite input only).
+    gamma_hi: Vec<DMatrix<f64>>,
+    unbalance_cols: Vec<usize>,
+    gravity_col: Option<usize>,
+    contact_cols: Vec<usize>,
+    jac_columns: Vec<usize>,
+    /// `blockdiag(Φ_h^l, I)` for l = 0 ..= N (`N > 1` only).
+    powers: Vec<DMatrix<f64>>,
+    base: DMatrix<f64>,
+    // Cache of the last propagate, for `jacobian`.
+    cache: Option<(u64, DVector<f64>)>,
+    contact_at: Vec<bool>,
+    d_pool: Vec<DMatrix<f64>>,
+    // Scratch.
+    u0: DVector<f64>,
+    c_hi: Vec<DVector<f64>>,
+    eta: DVector<f64>,
+    eta_next: DVector<f64>,
+    m: DMatrix<f64>,
+    tmp: DMatrix<f64>,
+    rows: DMatrix<f64>,
+    contact_substeps: u64,
+}
+
+impl RotorProcess {
+    /// The process model of `rotor` with the sampling, sub-steps and input
+    /// treatment of `settings`.
+    ///
+    /// # Errors
+    /// [`EkfError::BadSetting`] for invalid settings or a rotor without
+    /// contact planes; [`EkfError::Model`] if the discretisation fails.
+    pub fn new(rotor: &Rotor, settings: &EstimatorSettings) -> Result<Self, EkfError> {
+        settings.validate(rotor.n_nodes())?;
+        let cfg = rotor.config();
+        if cfg.contacts.is_empty() {
+            return Err(EkfError::BadSetting {
+                name: "rotor.contacts".into(),
+                value: "[]".into(),
+                reason: "at least one contact plane to estimate",
+            });
+        }
+        let planes = cfg.contacts.clone();
+        let n_dof = rotor.n_dof();
+        let n_eta = rotor.n_states();
+        let n = n_eta + 2 * planes.len();
+        let substeps = settings.substeps;
+        let h = settings.sample_time / substeps as f64;
+        let layout = rotor.input_layout();
+        let unbalance_cols: Vec<usize> = layout.unbalance.iter().flat_map(|r| r.clone()).collect();
+        let degree = match settings.input_hold {
+            InputHold::Zoh => 0,
+            InputHold::CubicHermite => 3,
+        };
+        let (phi, gammas) = discretize_polynomial(rotor.state_matrix(), rotor.input_matrix(), h, degree)?;
+        let gamma0 = gammas[0].clone();
+        let gamma_hi: Vec<DMatrix<f64>> = gammas[1..]
+            .iter()
+            .map(|g| DMatrix::from_fn(n_eta, unbalance_cols.len(), |i, c| g[(i, unbalance_cols[c])]))
+            .collect();
+        let jac_columns: Vec<usize> = planes
+            .iter()
+            .enumerate()
+            .flat_map(|(p, c)| [dof_y(c.node), dof_x(c.node), n_eta + 2 * p, n_eta + 2 * p + 1])
+            .collect();
+        let augment = |a: &DMatrix<f64>| {
+            let mut big = DMatrix::identity(n, n);
+            big.view_mut((0, 0), (n_eta, n_eta)).copy_from(a);
+            big
+        };
+        let mut powers = Vec::new();
+        let base = if substeps == 1 {
+            augment(&phi)
+        } else {
+            let mut p = DMatrix::identity(n_eta, n_eta);
+            powers.push(augment(&p));
+            for _ in 0..substeps {
+                p = &phi * &p;
+                powers.push(augment(&p));
+            }
+            powers[substeps].clone()
+        };
+        let r = jac_columns.len();
+        Ok(Self {
+            rotor: rotor.clone(),
+            speed: cfg.speed.clone(),
+            n_dof,
+            n_eta,
+            n,
+            sample_time: settings.sample_time,
+            substeps,
+            h,
+            hold: settings.input_hold,
+            u0: DVector::zeros(layout.n_inputs),
+            c_hi: (0..3).map(|_| DVector::zeros(unbalance_cols.len())).collect(),
+            gravity_col: layout.gravity,
+            contact_cols: layout.contacts.iter().map(|c| c.start).collect(),
+            unbalance_cols,
+            phi,
+            gamma0,
+            gamma_hi,
+            jac_columns,
+            powers,
+            base,
+            cache: None,
+            contact_at: vec![false; substeps],
+            d_pool: (0..substeps).map(|_| DMatrix::zeros(n, r)).collect(),
+            eta: DVector::zeros(n_eta),
+            eta_next: DVector::zeros(n_eta),
+            m: DMatrix::zeros(n, n),
+            tmp: DMatrix::zeros(n, n),
+            rows: DMatrix::zeros(r, n),
+            planes,
+            contact_substeps: 0,
+        })
+    }
+
+    /// Number of mechanical states `2 n_dof`; the parameters follow.
+    pub fn n_mechanical(&self) -> usize {
+        self.n_eta
+    }
+
+    /// State index of plane `p`'s `k_s` (μ is the next one).
+    pub fn parameter_index(&self, plane: usize) -> usize {
+        self.n_eta + 2 * plane
+    }
+
+    /// The contact planes.
+    pub fn planes(&self) -> &[ContactPlane] {
+        &self.planes
+    }
+
+    /// Sampling time `t_s`.
+    pub fn sample_time(&self) -> f64 {
+        self.sample_time
+    }
+
+    /// Time of step `k`: `k t_s`.
+    pub fn time(&self, step: u64) -> f64 {
+        step as f64 * self.sample_time
+    }
+
+    /// Shaft speed Ω at time `t` (the known input of eq. 43).
+    pub fn omega(&self, t: f64) -> f64 {
+        self.speed.omega(t)
+    }
+
+    /// Sub-steps in contact so far (summed over planes and calls of
+    /// `propagate`).
+    pub fn contact_substeps(&self) -> u64 {
+        self.contact_substeps
+    }
+
+    /// Motion of a 1-based node in the augmented state `x`.
+    pub fn node_motion(&self, x: &DVector<f64>, node: usize) -> NodeMotion {
+        let n = self.n_dof;
+        NodeMotion {
+            y: x[dof_y(node)],
+            x: x[dof_x(node)],
+            vy: x[n + dof_y(node)],
+            vx: x[n + dof_x(node)],
+        }
+    }
+
+    /// Unbalance Taylor coefficients over `[t, t + h]`: `u0` gets the value
+    /// at `t`, `c_hi` the coefficients of `s, s²/2, s³/6` of the cubic
+    /// Hermite interpolant (zero for ZOH).
+    fn set_unbalance(&mut self, t: f64) {
+        let h = self.h;
+        let cfg = self.rotor.config();
+        let (w0, dw0, ph0) = (self.speed.omega(t), self.speed.omega_dot(t), self.speed.phi(t));
+        let (w1, dw1, ph1) = (
+            self.speed.omega(t + h),
+            self.speed.omega_dot(t + h),
+            self.speed.phi(t + h),
+        );
+        let m_u = self.unbalance_cols.len();
+        for (i, u) in cfg.unbalance.iter().enumerate() {
+            let me = u.mass * u.eccentricity;
+            let f_and_df = |w: f64, dw: f64, ph: f64| {
+                let (s, c) = (ph + u.phase).sin_cos();
+                let a = me * w * w;
+                let da = 2.0 * me * w * dw;
+                ([a * s, a * c], [da * s + a * w * c, da * c - a * w * s])
+            };
+            let (f0, d0) = f_and_df(w0, dw0, ph0);
+            let (f1, d1) = f_and_df(w1, dw1, ph1);
+            for comp in 0..2 {
+                let col = 2 * i + comp;
+                self.u0[self.unbalance_cols[col]] = f0[comp];
+                if self.hold == InputHold::CubicHermite {
+                    let (a0, b0, a1, b1) = (f0[comp], d0[comp], f1[comp], d1[comp]);
+                    // Hermite on [0, h]: u(s) = a0 + b0 s + c2 s² + c3 s³
+                    let c2 = (3.0 * (a1 - a0) / h - 2.0 * b0 - b1) / h;
+                    let c3 = (2.0 * (a0 - a1) / h + b0 + b1) / (h * h);
+                    self.c_hi[0][col] = b0;
+                    self.c_hi[1][col] = 2.0 * c2;
+                    self.c_hi[2][col] = 6.0 * c3;
+                }
+            }
+        }
+        debug_assert!(m_u == 2 * cfg.unbalance.len());
+    }
+
+    fn run(&mut self, step: u64, x: &DVector<f64>) {
+        let n_eta = self.n_eta;
+        let t0 = self.time(step);
+        self.eta.copy_from(&x.rows(0, n_eta));
+        self.u0.fill(0.0);
+        if let Some(g) = self.gravity_col {
+            self.u0[g] = 1.0;
+        }
+        for j in 0..self.substeps {
+            let t = t0 + j as f64 * self.h;
+            let omega = self.speed.omega(t);
+            self.set_unbalance(t);
+            self.contact_at[j] = false;
+            self.d_pool[j].fill(0.0);
+            for p in 0..self.planes.len() {
+                let plane = &self.planes[p];
+                let node = plane.node;
+                let n = self.n_dof;
+                let motion = NodeMotion {
+                    y: self.eta[dof_y(node)],
+                    x: self.eta[dof_x(node)],
+                    vy: self.eta[n + dof_y(node)],
+                    vx: self.eta[n + dof_x(node)],
+                };
+                let (ks, mu) = (x[n_eta + 2 * p], x[n_eta + 2 * p + 1]);
+                let f = contact_force(plane, motion, omega, ks, mu);
+                let cc = self.contact_cols[p];
+                self.u0[cc] = f.fy;
+                self.u0[cc + 1] = f.fx;
+                if f.in_contact {
+                    self.contact_at[j] = true;
+                    self.contact_substeps += 1;
+                    let jf = contact_jacobian(plane.clearance, motion.y, motion.x, ks, mu, f.gamma, true);
+                    let d = &mut self.d_pool[j];
+                    for c in 0..4 {
+                        for i in 0..n_eta {
+                            d[(i, 4 * p + c)] = self.gamma0[(i, cc)] * jf[0][c] + self.gamma0[(i, cc + 1)] * jf[1][c];
+                        }
+                    }
+                }
+            }
+            self.eta_next.gemv(1.0, &self.phi, &self.eta, 0.0);
+            self.eta_next.gemv(1.0, &self.gamma0, &self.u0, 1.0);
+            if self.hold == InputHold::CubicHermite {
+                for (g, c) in self.gamma_hi.iter().zip(&self.c_hi) {
+                    self.eta_next.gemv(1.0, g, c, 1.0);
+                }
+            }
+            std::mem::swap(&mut self.eta, &mut self.eta_next);
+        }
+        self.cache = Some((step, x.clone()));
+    }
+
+    /// `m ← blockdiag(Φ_h^l, I) m`, or `m ← powers[l]` if `m` is still the
+    /// identity.
+    fn apply_power(&mut self, l: usize, started: &mut bool) {
+        if l == 0 {
+            return;
+        }
+        if *started {
+            Faer::gemm(&mut self.tmp, false, 1.0, &self.powers[l], Op::N, &self.m, Op::N);
+            std::mem::swap(&mut self.m, &mut self.tmp);
+        } else {
+            self.m.copy_from(&self.powers[l]);
+            *started = true;
+        }
+    }
+}
+
+impl ProcessModel for RotorProcess {
+    fn state_dim(&self) -> usize {
+        self.n
+    }
+
+    fn jacobian_structure(&self) -> JacobianStructure {
+        if self.substeps == 1 {
+            JacobianStructure::BasePlusColumns {
+                base: self.base.clone(),
+                columns: self.jac_columns.clone(),
+            }
+        } else {
+            JacobianStructure::Dense
+        }
+    }
+
+    fn propagate(&mut self, step: u64, x: &DVector<f64>, x_next: &mut DVector<f64>) {
+        self.run(step, x);
+        x_next.rows_mut(0, self.n_eta).copy_from(&self.eta);
+        let n_eta = self.n_eta;
+        x_next
+            .rows_mut(n_eta, self.n - n_eta)
+            .copy_from(&x.rows(n_eta, self.n - n_eta));
+    }
+
+    fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
+        let cached = matches!(&self.cache, Some((s, cx)) if *s == step && cx == x);
+        if !cached {
+            let saved = self.contact_substeps;
+            self.run(step, x);
+            self.contact_substeps = saved;
+        }
+        if self.substeps == 1 {
+            if self.contact_at[0] {
+                values.copy_from(&self.d_pool[0]);
+            }
+            return;
+        }
+        let mut started = false;
+        let mut pending = 0;
+        for j in 0..self.substeps {
+            if !self.contact_at[j] {
+                pending += 1;
+                continue;
+            }
+            self.apply_power(pending, &mut started);
+            pending = 0;
+            // m ← (Φ_aug + D_j E_Jᵀ) m = Φ_aug m + D_j m[J, :]
+            if started {
+                for (r, &col) in self.jac_columns.iter().enumerate() {
+                    self.rows.row_mut(r).copy_from(&self.m.row(col));
+                }
+                Faer::gemm(&mut self.tmp, false, 1.0, &self.powers[1], Op::N, &self.m, Op::N);
+            } else {
+                self.rows.fill(0.0);
+                for (r, &col) in self.jac_columns.iter().enumerate() {
+                    self.rows[(r, col)] = 1.0;
+                }
+                self.tmp.copy_from(&self.powers[1]);
+                started = true;
+            }
+            Faer::gemm(&mut self.tmp, true, 1.0, &self.d_pool[j], Op::N, &self.rows, Op::N);
+            std::mem::swap(&mut self.m, &mut self.tmp);
+        }
+        self.apply_power(pending, &mut started);
+        if started {
+            values.copy_from(&self.m);
+        } else {
+            values.copy_from(&self.base);
+        }
+    }
+}

@@ -1,0 +1,290 @@
+//! Settings of the contact-force estimator and its two named
+//! configurations, `paper` and `stabilised` (see the crate docs for the
+//! reasoning behind every value).
+
+use serde::{Deserialize, Serialize};
+
+use crate::EkfError;
+
+/// How the known input (the unbalance force, eq. 3) is treated over a
+/// sub-step of the process model. Gravity is constant, so exact either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InputHold {
+    /// `u_k` held over the (sub-)step: eq. (17) literally.
+    Zoh,
+    /// The unbalance force replaced by its cubic Hermite interpolant over
+    /// the sub-step (exact values and rates at both ends), integrated exactly
+    /// through the block exponential. The known input then costs no model
+    /// error; it is the treatment of the truth integrator too (the input is
+    /// known, so this is not an inverse crime).
+    CubicHermite,
+}
+
+/// Settings of [`crate::ContactForceEstimator`]. `Default` is
+/// [`EstimatorSettings::stabilised`]; [`EstimatorSettings::paper`] is the
+/// configuration of the paper's Section 4.
+///
+/// Units: σ's of the process noise are per sample (the noise `q_k` of
+/// eq. 18 is added once per `sample_time`). The first `n_dof` mechanical
+/// states are displacements (m) and rotations (rad), the next `n_dof` their
+/// rates (m/s, rad/s).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorSettings {
+    /// Sampling time `t_s` in s, > 0 (Section 4: 1 ms) (default: 1e-3).
+    pub sample_time: f64,
+    /// Sub-steps of the process model per sample, 1 ..= 10000 (paper: 1,
+    /// eq. 17) (default: 20, i.e. 50 µs; chosen here, see the crate docs).
+    pub substeps: usize,
+    /// Treatment of the unbalance input (paper: ZOH) (default: cubic
+    /// Hermite).
+    pub input_hold: InputHold,
+    /// Measured nodes, 1-based; each gives its y and x displacement
+    /// (Section 3, eq. 32: nodes 2 and 8) (default: [2, 8]).
+    pub sensor_nodes: Vec<usize>,
+    /// Measurement noise σ_r in m, > 0 (eq. 33; Section 4: 1e-3 mm)
+    /// (default: 1e-6).
+    pub sigma_r: f64,
+    /// Process noise σ of the displacement and rotation states, > 0
+    /// (m or rad per sample) (the paper's σ_η, not given; see the crate docs)
+    /// (default: 1e-6).
+    pub sigma_displacement: f64,
+    /// Process noise σ of the velocity states, > 0 (m/s or rad/s per sample)
+    /// (the paper's σ_η, not given; see the crate docs) (default: 3e-3).
+    pub sigma_velocity: f64,
+    /// Process noise σ_ks of each plane's stiffness factor k_s, > 0, per
+    /// sample (Section 4: 100) (default: 1e-3).
+    pub sigma_ks: f64,
+    /// Process noise σ_μ of each plane's friction coefficient μ, > 0, per
+    /// sample (Section 4: 100) (default: 1e-3).
+    pub sigma_mu: f64,
+    /// Initial variance of the displacement and rotation states, >= 0
+    /// (Section 4: P0 = 1e-4 I) (default: 1e-8).
+    pub p0_displacement: f64,
+    /// Initial variance of the velocity states, >= 0 (Section 4: 1e-4)
+    /// (default: 1e-6).
+    pub p0_velocity: f64,
+    /// Initial variance of each k_s, >= 0 (Section 4: 1e-4) (default: 1).
+    pub p0_ks: f64,
+    /// Initial variance of each μ, >= 0 (Section 4: 1e-4) (default: 0.25).
+    pub p0_mu: f64,
+    /// Initial estimate of each k_s, finite (Section 4: ζ̂₀ = 0)
+    /// (default: 0).
+    pub initial_ks: f64,
+    /// Initial estimate of each μ, finite (Section 4: ζ̂₀ = 0) (default: 0).
+    pub initial_mu: f64,
+    /// Clamp each estimate to `0 <= k_s <= ks_max` and `0 <= μ <= mu_max`
+    /// after every update (not in the paper) (default: true).
+    pub clamp_parameters: bool,
+    /// Upper bound of k_s when clamping, > 0 (chosen here) (default: 100).
+    pub ks_max: f64,
+    /// Upper bound of μ when clamping, > 0 (chosen here) (default: 2).
+    pub mu_max: f64,
+}
+
+impl Default for EstimatorSettings {
+    fn default() -> Self {
+        Self::stabilised()
+    }
+}
+
+impl EstimatorSettings {
+    /// Section 4 of the paper: one exact ZOH step per `t_s` = 1 ms (eq. 17),
+    /// σ_ks = σ_μ = 100, P0 = 1e-4 I, ζ̂₀ = 0, no bounds. σ_η, which the
+    /// paper does not give, is `PAPER_SIGMA_ETA` for every mechanical state
+    /// (see the crate docs for how it was chosen).
+    pub fn paper() -> Self {
+        Self {
+            sample_time: 1e-3,
+            substeps: 1,
+            input_hold: InputHold::Zoh,
+            sensor_nodes: vec![2, 8],
+            sigma_r: 1e-6,
+            sigma_displacement: PAPER_SIGMA_ETA,
+            sigma_velocity: PAPER_SIGMA_ETA,
+            sigma_ks: 100.0,
+            sigma_mu: 100.0,
+            p0_displacement: 1e-4,
+            p0_velocity: 1e-4,
+            p0_ks: 1e-4,
+            p0_mu: 1e-4,
+            initial_ks: 0.0,
+            initial_mu: 0.0,
+            clamp_parameters: false,
+            ks_max: 100.0,
+            mu_max: 2.0,
+        }
+    }
+
+    /// The project's estimator: 20 sub-steps of 50 µs per sample with the
+    /// Jacobian as the product of the sub-step Jacobians, the exact
+    /// (Hermite) unbalance input, process noise split into displacement and
+    /// velocity parts, small parameter noise and clamped parameters. See the
+    /// crate docs for the tuning.
+    pub fn stabilised() -> Self {
+        Self {
+            sample_time: 1e-3,
+            substeps: 20,
+            input_hold: InputHold::CubicHermite,
+            sensor_nodes: vec![2, 8],
+            sigma_r: 1e-6,
+            sigma_displacement: 1e-6,
+            sigma_velocity: 3e-3,
+            sigma_ks: 1e-3,
+            sigma_mu: 1e-3,
+            p0_displacement: 1e-8,
+            p0_velocity: 1e-6,
+            p0_ks: 1.0,
+            p0_mu: 0.25,
+            initial_ks: 0.0,
+            initial_mu: 0.0,
+            clamp_parameters: true,
+            ks_max: 100.0,
+            mu_max: 2.0,
+        }
+    }
+
+    /// Reads settings from TOML; missing keys take the values of
+    /// [`EstimatorSettings::stabilised`], unknown keys are an error.
+    ///
+    /// # Errors
+    /// [`EkfError::Toml`] for a malformed file; the values are checked by
+    /// [`EstimatorSettings::validate`] when an estimator is built.
+    pub fn from_toml_str(text: &str) -> Result<Self, EkfError> {
+        toml::from_str(text).map_err(|e| EkfError::Toml(e.to_string()))
+    }
+
+    /// The settings as TOML.
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).expect("settings serialise")
+    }
+
+    /// Checks every value; `n_nodes` is the rotor's node count (for the
+    /// sensor nodes).
+    ///
+    /// # Errors
+    /// [`EkfError::BadSetting`] naming the field and value, or
+    /// [`EkfError::NonPositiveSigma`] for a σ <= 0.
+    pub fn validate(&self, n_nodes: usize) -> Result<(), EkfError> {
+        let bad = |name: &str, value: String, reason: &'static str| EkfError::BadSetting {
+            name: name.to_string(),
+            value,
+            reason,
+        };
+        if !(self.sample_time.is_finite() && self.sample_time > 0.0) {
+            return Err(bad("sample_time", self.sample_time.to_string(), "a finite number > 0"));
+        }
+        if !(1..=10_000).contains(&self.substeps) {
+            return Err(bad("substeps", self.substeps.to_string(), "an integer in 1 ..= 10000"));
+        }
+        if self.sensor_nodes.is_empty() {
+            return Err(bad("sensor_nodes", "[]".into(), "at least one node"));
+        }
+        for (i, &node) in self.sensor_nodes.iter().enumerate() {
+            if node == 0 || node > n_nodes {
+                return Err(EkfError::BadSetting {
+                    name: format!("sensor_nodes[{i}]"),
+                    value: node.to_string(),
+                    reason: "an existing node of the rotor (1-based)",
+                });
+            }
+        }
+        for (name, sigma) in [
+            ("sigma_r", self.sigma_r),
+            ("sigma_displacement", self.sigma_displacement),
+            ("sigma_velocity", self.sigma_velocity),
+            ("sigma_ks", self.sigma_ks),
+            ("sigma_mu", self.sigma_mu),
+        ] {
+            if !(sigma.is_finite() && sigma > 0.0) {
+                return Err(EkfError::NonPositiveSigma {
+                    name,
+                    index: 0,
+                    value: sigma,
+                });
+            }
+        }
+        for (name, v) in [
+            ("p0_displacement", self.p0_displacement),
+            ("p0_velocity", self.p0_velocity),
+            ("p0_ks", self.p0_ks),
+            ("p0_mu", self.p0_mu),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(name, v.to_string(), "a finite variance >= 0"));
+            }
+        }
+        for (name, v) in [("initial_ks", self.initial_ks), ("initial_mu", self.initial_mu)] {
+            if !v.is_finite() {
+                return Err(bad(name, v.to_string(), "a finite number"));
+            }
+        }
+        for (name, v) in [("ks_max", self.ks_max), ("mu_max", self.mu_max)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(name, v.to_string(), "a finite number > 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The paper's σ_η as chosen here for [`EstimatorSettings::paper`]: the
+/// paper gives no value (see the crate docs for the sweep behind it).
+pub const PAPER_SIGMA_ETA: f64 = 0.1;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn named_configurations_validate() {
+        assert_eq!(EstimatorSettings::paper().validate(9), Ok(()));
+        assert_eq!(EstimatorSettings::stabilised().validate(9), Ok(()));
+        assert_eq!(EstimatorSettings::default(), EstimatorSettings::stabilised());
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let mut s = EstimatorSettings::paper();
+        s.sensor_nodes = vec![2, 10];
+        assert_eq!(
+            s.validate(9),
+            Err(EkfError::BadSetting {
+                name: "sensor_nodes[1]".into(),
+                value: "10".into(),
+                reason: "an existing node of the rotor (1-based)"
+            })
+        );
+        let mut s = EstimatorSettings::paper();
+        s.sigma_r = 0.0;
+        assert_eq!(
+            s.validate(9),
+            Err(EkfError::NonPositiveSigma {
+                name: "sigma_r",
+                index: 0,
+                value: 0.0
+            })
+        );
+        let mut s = EstimatorSettings::stabilised();
+        s.substeps = 0;
+        assert!(matches!(s.validate(9), Err(EkfError::BadSetting { name, .. }) if name == "substeps"));
+        let mut s = EstimatorSettings::stabilised();
+        s.p0_mu = -1.0;
+        assert!(matches!(s.validate(9), Err(EkfError::BadSetting { name, .. }) if name == "p0_mu"));
+    }
+
+    #[test]
+    fn toml_fills_defaults_and_rejects_unknown_keys() {
+        let s = EstimatorSettings::from_toml_str("substeps = 10\nsensor_nodes = [3, 7]\n").unwrap();
+        assert_eq!(s.substeps, 10);
+        assert_eq!(s.sensor_nodes, vec![3, 7]);
+        assert_eq!(s.sigma_r, EstimatorSettings::stabilised().sigma_r);
+        assert!(matches!(
+            EstimatorSettings::from_toml_str("sigma_rr = 1e-6\n"),
+            Err(EkfError::Toml(_))
+        ));
+        let paper = EstimatorSettings::paper();
+        assert_eq!(EstimatorSettings::from_toml_str(&paper.to_toml_string()), Ok(paper));
+    }
+}
