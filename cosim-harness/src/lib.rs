@@ -4,9 +4,21 @@
 // one module, hence `deny` here and `allow` there.)
 #![deny(unsafe_code)]
 
+pub mod analysis;
+pub mod builtin;
 mod error;
+pub mod estimator;
 pub mod fmu;
+mod master;
+pub mod output;
+mod plan;
+pub mod plots;
+pub mod scenario;
 
 pub use error::HarnessError;
+pub use estimator::{EkfEstimator, Estimate, Estimator, StepOutcome};
 pub use fmu::python::set_python;
 pub use fmu::{CallFailure, Fmu, Slave, Value};
+pub use master::{EstimatorSummary, FmuInfo, Outcome, RunOptions, Session, Summary};
+pub use plan::{Plan, PlanOptions};
+pub use scenario::{Algorithm, Scenario, ScenarioFile};

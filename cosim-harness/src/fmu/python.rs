@@ -86,6 +86,22 @@ fn locate() -> Result<PathBuf, String> {
             Err(format!("ROTORSIM_LIBPYTHON={} is not a file", p.display()))
         };
     }
+    let mut tried = Vec::new();
+    for python in interpreters() {
+        match ask(&python) {
+            Ok(p) => return Ok(p),
+            Err(e) => tried.push(format!("{}: {e}", python.display())),
+        }
+    }
+    Err(format!(
+        "no libpython found (set ROTORSIM_LIBPYTHON to libpython3.X.so, or ROTORSIM_PYTHON to an interpreter); tried {}",
+        tried.join("; ")
+    ))
+}
+
+/// The Python interpreters to ask, in order: the one of [`set_python`],
+/// `$ROTORSIM_PYTHON`, `$VIRTUAL_ENV/bin/python`, `python3` on the `PATH`.
+pub fn interpreters() -> Vec<PathBuf> {
     let mut candidates = Vec::new();
     if let Some(p) = INTERPRETER.lock().unwrap_or_else(|e| e.into_inner()).clone() {
         candidates.push(p);
@@ -97,17 +113,7 @@ fn locate() -> Result<PathBuf, String> {
         candidates.push(PathBuf::from(v).join("bin").join("python"));
     }
     candidates.push(PathBuf::from("python3"));
-    let mut tried = Vec::new();
-    for python in candidates {
-        match ask(&python) {
-            Ok(p) => return Ok(p),
-            Err(e) => tried.push(format!("{}: {e}", python.display())),
-        }
-    }
-    Err(format!(
-        "no libpython found (set ROTORSIM_LIBPYTHON to libpython3.X.so, or ROTORSIM_PYTHON to an interpreter); tried {}",
-        tried.join("; ")
-    ))
+    candidates
 }
 
 /// Asks `python` where its shared libpython is.

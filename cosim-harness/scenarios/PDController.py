@@ -4,11 +4,14 @@ It pushes node 5 of the rotor back towards the axis with
     F_y = -(kp * y + kd * vy),   F_x = -(kp * x + kd * vx)
 and is coupled to RotorContact through F_ext_y / F_ext_x (the rotor's
 external force, at node `ext_node` = 5). The outputs are computed in
-do_step from the inputs held over the step, so the controller is a
-zero-order-hold sampled PD law: the force applied over [t_k, t_k+1) is
-the one computed from the rotor state at t_k.
+do_step (and at the end of initialisation) from the inputs the master set
+before the step: a sampled PD law. Which rotor state the force applied over
+[t_k, t_k+1) comes from depends on the master algorithm: with Jacobi (as in
+FMPy's container_fmu) it is the state at t_(k-1), one sample late; with
+Gauss-Seidel and the rotor stepped first, the state at t_k.
 
-Built at test time by tests/pythonfmu_controller.rs with the pinned venv:
+Built by `rotorsim` (scenario `pd-controller`, file `builtin:PDController`) and by
+the tests, with a Python that has pythonfmu 0.7.0 (the pinned venv):
     .venv/bin/python -m pythonfmu build -f PDController.py -d OUT
 """
 

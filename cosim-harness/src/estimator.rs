@@ -1,0 +1,229 @@
+//! Estimator blocks: a contact-force estimator fed by FMU outputs with
+//! seeded Gaussian measurement noise.
+//!
+//! The master talks to estimators through the small [`Estimator`] trait, so
+//! that a new estimator (a later `ekf` configuration, a moving-horizon
+//! estimator) plugs in by implementing two methods. [`EkfEstimator`] wraps
+//! `ekf::ContactForceEstimator` in its `paper` and `stabilised`
+//! configurations.
+//!
+//! Timing: the estimator's sample k is the communication point t_k = k·h.
+//! After the FMUs have stepped to t_{k+1}, the block reads its measured
+//! outputs, adds noise and calls [`Estimator::step`], which predicts from
+//! t_k to t_{k+1} and updates with the measurement (the paper's filter
+//! loop, Section 3).
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::HarnessError;
+use crate::scenario::EstimatorKind;
+
+/// The estimate at the contact plane after a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// Estimated contact force on the rotor, y component (eq. 42), N.
+    pub fc_y: f64,
+    /// Estimated contact force on the rotor, x component (eq. 42), N.
+    pub fc_x: f64,
+    /// Estimated radial displacement d̂5 (eq. 34), m.
+    pub d5: f64,
+    /// Θ̂ (eq. 35).
+    pub contact: bool,
+    /// Estimated stiffness factor k̂_s.
+    pub k_s: f64,
+    /// Estimated friction coefficient μ̂.
+    pub mu: f64,
+}
+
+impl Estimate {
+    /// The CSV column suffixes, in the order of [`Estimate::values`].
+    pub const COLUMNS: [&'static str; 6] = ["Fc_y", "Fc_x", "d5", "contact", "k_s", "mu"];
+
+    /// The values in the order of [`Estimate::COLUMNS`].
+    pub fn values(&self) -> [f64; 6] {
+        [
+            self.fc_y,
+            self.fc_x,
+            self.d5,
+            f64::from(u8::from(self.contact)),
+            self.k_s,
+            self.mu,
+        ]
+    }
+}
+
+/// How a step went.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepOutcome {
+    /// Predicted and updated.
+    Updated,
+    /// The measurement was not finite: predicted only.
+    Skipped,
+    /// The estimator has diverged (now or earlier); the reason.
+    Diverged(String),
+}
+
+/// What the master needs from an estimator.
+pub trait Estimator {
+    /// Processes the measurement `z` taken at the communication point `t`.
+    fn step(&mut self, t: f64, z: &[f64]) -> Result<StepOutcome, HarnessError>;
+    /// The current estimate.
+    fn estimate(&self) -> Estimate;
+}
+
+/// `ekf::ContactForceEstimator` (structured faer back end) as an
+/// [`Estimator`].
+pub struct EkfEstimator {
+    inner: ekf::ContactForceEstimator,
+}
+
+impl EkfEstimator {
+    /// The `kind`'s settings with `overrides` (fields of
+    /// `ekf::EstimatorSettings`) on top, `sigma_r` = `noise_std` unless
+    /// overridden, and `sample_time` = `step`.
+    pub fn settings(
+        kind: EstimatorKind,
+        overrides: &toml::Table,
+        noise_std: f64,
+        step: f64,
+        field: &str,
+    ) -> Result<ekf::EstimatorSettings, HarnessError> {
+        let base = match kind {
+            EstimatorKind::Paper => ekf::EstimatorSettings::paper(),
+            EstimatorKind::Stabilised => ekf::EstimatorSettings::stabilised(),
+        };
+        let mut table: toml::Table = toml::from_str(&base.to_toml_string()).expect("settings round-trip");
+        if noise_std > 0.0 {
+            table.insert("sigma_r".into(), toml::Value::Float(noise_std));
+        }
+        for (k, v) in overrides {
+            if !table.contains_key(k) {
+                let known: Vec<&str> = table.keys().map(String::as_str).collect();
+                return Err(HarnessError::setting(
+                    format!("{field}.settings.{k}"),
+                    v.to_string(),
+                    format!("a field of ekf::EstimatorSettings: {}", known.join(", ")),
+                ));
+            }
+            table.insert(k.clone(), v.clone());
+        }
+        table.insert("sample_time".into(), toml::Value::Float(step));
+        let mut s: ekf::EstimatorSettings =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| HarnessError::Estimator {
+                    name: field.to_owned(),
+                    reason: format!("settings: {}", e.to_string().trim()),
+                })?;
+        s.sample_time = step;
+        Ok(s)
+    }
+
+    /// Builds the estimator on `rotor` (its own k_s, μ are not used).
+    pub fn new(rotor: &rotor_model::Rotor, settings: ekf::EstimatorSettings) -> Result<Self, HarnessError> {
+        let inner = ekf::ContactForceEstimator::new(rotor, settings, ekf::StructuredFaer::default())?;
+        Ok(Self { inner })
+    }
+
+    /// The measurement channels the estimator expects, e.g. `y2, x2, y8, x8`.
+    pub fn channels(&self) -> &[String] {
+        self.inner.channels()
+    }
+}
+
+impl Estimator for EkfEstimator {
+    fn step(&mut self, _t: f64, z: &[f64]) -> Result<StepOutcome, HarnessError> {
+        Ok(match self.inner.step(z)? {
+            ekf::StepStatus::Updated { .. } | ekf::StepStatus::Predicted => StepOutcome::Updated,
+            ekf::StepStatus::MeasurementSkipped { .. } => StepOutcome::Skipped,
+            ekf::StepStatus::Diverged(d) => StepOutcome::Diverged(format!("{d:?}")),
+        })
+    }
+
+    fn estimate(&self) -> Estimate {
+        let c = self.inner.contact_estimates()[0];
+        Estimate {
+            fc_y: c.fy,
+            fc_x: c.fx,
+            d5: c.radial,
+            contact: c.in_contact,
+            k_s: c.k_s,
+            mu: c.mu,
+        }
+    }
+}
+
+/// Seeded Gaussian measurement noise: one ChaCha8 stream per block, one
+/// draw per channel per sample, in channel order.
+#[derive(Debug, Clone)]
+pub struct Noise {
+    rng: ChaCha8Rng,
+    normal: Option<Normal<f64>>,
+}
+
+impl Noise {
+    /// Noise of standard deviation `std` (0: none) from `seed`.
+    pub fn new(std: f64, seed: u64) -> Self {
+        Self {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            normal: (std > 0.0).then(|| Normal::new(0.0, std).expect("validated σ")),
+        }
+    }
+
+    /// Adds noise to every entry of `z`.
+    pub fn apply(&mut self, z: &mut [f64]) {
+        if let Some(n) = &self.normal {
+            for v in z {
+                *v += n.sample(&mut self.rng);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_is_deterministic_and_has_the_right_spread() {
+        let mut a = Noise::new(1e-6, 7);
+        let mut b = Noise::new(1e-6, 7);
+        let mut c = Noise::new(1e-6, 8);
+        let (mut za, mut zb, mut zc) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        a.apply(&mut za);
+        b.apply(&mut zb);
+        c.apply(&mut zc);
+        assert_eq!(za, zb, "same seed, same noise, bit for bit");
+        assert_ne!(za, zc);
+        let mut n = Noise::new(2.0, 1);
+        let m = 200_000;
+        let mut z = vec![0.0; m];
+        n.apply(&mut z);
+        let mean = z.iter().sum::<f64>() / m as f64;
+        let var = z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
+        // Standard errors: 2/√m = 0.0045 for the mean, ≈ 0.0032 relative for σ.
+        assert!(mean.abs() < 0.02, "mean {mean}");
+        assert!((var.sqrt() / 2.0 - 1.0).abs() < 0.015, "σ {}", var.sqrt());
+        let mut none = Noise::new(0.0, 1);
+        let mut z = [1.5; 3];
+        none.apply(&mut z);
+        assert_eq!(z, [1.5; 3]);
+    }
+
+    #[test]
+    fn settings_merge_kind_overrides_noise_and_step() {
+        let mut o = toml::Table::new();
+        o.insert("substeps".into(), toml::Value::Integer(4));
+        let s = EkfEstimator::settings(EstimatorKind::Stabilised, &o, 2e-6, 5e-4, "estimator[0]").unwrap();
+        assert_eq!(s.substeps, 4);
+        assert_eq!(s.sigma_r, 2e-6);
+        assert_eq!(s.sample_time, 5e-4);
+        let p = EkfEstimator::settings(EstimatorKind::Paper, &toml::Table::new(), 1e-6, 1e-3, "e").unwrap();
+        assert_eq!(p, ekf::EstimatorSettings::paper());
+        o.insert("substepz".into(), toml::Value::Integer(4));
+        let e = EkfEstimator::settings(EstimatorKind::Paper, &o, 1e-6, 1e-3, "estimator[0]").unwrap_err();
+        assert!(e.to_string().contains("`estimator[0].settings.substepz` = 4"), "{e}");
+    }
+}
