@@ -492,8 +492,19 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
     /// One filter step: [`Ekf::predict`], then [`Ekf::update`] with `z`.
     ///
     /// # Errors
-    /// As [`Ekf::predict`] and [`Ekf::update`].
+    /// As [`Ekf::predict`] and [`Ekf::update`]; a wrongly sized `z` is
+    /// rejected before the prediction, leaving the filter unchanged.
     pub fn step(&mut self, z: &[f64]) -> Result<StepStatus, EkfError> {
+        // Reject a wrongly sized measurement before predicting, so that
+        // misuse leaves the filter unchanged.
+        let m = self.innovation.len();
+        if z.len() != m {
+            return Err(EkfError::DimensionMismatch {
+                what: "measurement z",
+                expected: (m, 1),
+                got: (z.len(), 1),
+            });
+        }
         match self.predict()? {
             StepStatus::Predicted => self.update(z),
             other => Ok(other),

@@ -104,16 +104,16 @@ pub fn parse_measurements(text: &str, channels: &[String]) -> Result<Vec<Measure
             values.push(v);
         }
         let time = values.remove(0);
-        if let Some(prev) = out.last() {
-            if time <= prev.time {
-                return Err(csv_err(
-                    line,
-                    format!(
-                        "time {time} does not increase (previous {} on line {})",
-                        prev.time, prev.line
-                    ),
-                ));
-            }
+        if let Some(prev) = out.last()
+            && time <= prev.time
+        {
+            return Err(csv_err(
+                line,
+                format!(
+                    "time {time} does not increase (previous {} on line {})",
+                    prev.time, prev.line
+                ),
+            ));
         }
         out.push(MeasurementRecord { line, time, values });
     }
@@ -126,7 +126,9 @@ impl<B: Backend> ContactForceEstimator<B> {
     ///
     /// # Errors
     /// [`EkfError::Csv`] for a time that is not on the grid `k t_s` or not
-    /// after the current time.
+    /// after the current time. The rows before the bad one have been
+    /// processed by then; parse and check a whole file with
+    /// [`parse_measurements`] first to reject it as a unit.
     pub fn run_offline(&mut self, records: &[MeasurementRecord]) -> Result<Vec<EstimateRecord>, EkfError> {
         let ts = self.settings().sample_time;
         let mut out = Vec::with_capacity(records.len());

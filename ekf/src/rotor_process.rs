@@ -388,3 +388,229 @@ impl ProcessModel for RotorProcess {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rotor_model::{TruthIntegrator, TruthSettings, presets};
+
+    fn paper_rotor() -> Rotor {
+        Rotor::new(presets::paper()).unwrap()
+    }
+
+    fn settings(substeps: usize, hold: InputHold) -> EstimatorSettings {
+        EstimatorSettings {
+            substeps,
+            input_hold: hold,
+            ..EstimatorSettings::stabilised()
+        }
+    }
+
+    /// A truth state in firm contact (penetration > 50 µm), with the true
+    /// k_s = 1, μ = 0.2 appended, and its sample index.
+    fn contact_state(rotor: &Rotor) -> (u64, DVector<f64>) {
+        let mut sim = TruthIntegrator::new(rotor, TruthSettings::default()).unwrap();
+        let plane = &rotor.config().contacts[0];
+        for k in 660..800u64 {
+            sim.advance_to(k as f64 * 1e-3);
+            let m = sim.node_motion(plane.node);
+            if m.y.hypot(m.x) > plane.clearance + 50e-6 {
+                let eta = sim.state();
+                let mut x = DVector::zeros(eta.len() + 2);
+                x.rows_mut(0, eta.len()).copy_from(&eta);
+                x[eta.len()] = 1.0;
+                x[eta.len() + 1] = 0.2;
+                return (k, x);
+            }
+        }
+        panic!("no firm contact in the run-up");
+    }
+
+    /// Eq. (17) written out with the rotor's own ZOH model and input vector.
+    #[test]
+    fn one_step_is_paper_eq_17() {
+        let rotor = paper_rotor();
+        let (k, x) = contact_state(&rotor);
+        let mut process = RotorProcess::new(&rotor, &settings(1, InputHold::Zoh)).unwrap();
+        let mut next = DVector::zeros(x.len());
+        process.propagate(k, &x, &mut next);
+        let n_eta = rotor.n_states();
+        let eta = x.rows(0, n_eta).into_owned();
+        let t = k as f64 * 1e-3;
+        let speed = &rotor.config().speed;
+        let (omega, phi) = (speed.omega(t), speed.phi(t));
+        let plane = &rotor.config().contacts[0];
+        let f = contact_force(plane, rotor.node_motion(&eta, plane.node), omega, 1.0, 0.2);
+        assert!(f.in_contact);
+        let u = rotor.input_vector(omega, phi, [0.0, 0.0], &[[f.fy, f.fx]]);
+        let d = rotor.discretize(1e-3).unwrap();
+        let want = &d.phi * &eta + &d.gamma * u;
+        let got = next.rows(0, n_eta).into_owned();
+        assert!(
+            (&got - &want).norm() <= 1e-12 * want.norm(),
+            "{:e}",
+            (&got - &want).norm() / want.norm()
+        );
+        assert_eq!((next[n_eta], next[n_eta + 1]), (1.0, 0.2));
+    }
+
+    /// Central differences of the whole sample map (with the contact
+    /// pattern unchanged by the perturbations) against the analytic
+    /// Jacobian: the paper's single step, and the product of 20 sub-steps.
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let rotor = paper_rotor();
+        let (k, x) = contact_state(&rotor);
+        let n_dof = rotor.n_dof();
+        let n = x.len();
+        for substeps in [1, 20] {
+            let mut process = RotorProcess::new(&rotor, &settings(substeps, InputHold::CubicHermite)).unwrap();
+            let mut next = DVector::zeros(n);
+            let before = process.contact_substeps();
+            process.propagate(k, &x, &mut next);
+            let contacts = process.contact_substeps() - before;
+            assert!(contacts > 0);
+            let jac = match process.jacobian_structure() {
+                JacobianStructure::Dense => {
+                    let mut j = DMatrix::zeros(n, n);
+                    process.jacobian(k, &x, &mut j);
+                    j
+                }
+                JacobianStructure::BasePlusColumns { base, columns } => {
+                    let mut d = DMatrix::zeros(n, columns.len());
+                    process.jacobian(k, &x, &mut d);
+                    let mut j = base.clone();
+                    for (c, &col) in columns.iter().enumerate() {
+                        let mut dst = j.column_mut(col);
+                        dst += d.column(c);
+                    }
+                    j
+                }
+            };
+            let mut worst = 0.0f64;
+            for col in 0..n {
+                // Steps of 1e-10 m (rad) for displacements, and 1e-5 m/s
+                // (rad/s) for rates: the map is linear in the rates except
+                // through the later displacements, and the columns of the
+                // rotation rates are small (|col| ~ 1e-2), so smaller steps
+                // only add rounding noise (observed 2e-6 at 1e-7 m/s).
+                let scale = if col < n_dof { 1e-3 } else { 1e2 };
+                let delta = 1e-7 * scale;
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[col] += delta;
+                xm[col] -= delta;
+                let (mut fp, mut fm) = (DVector::zeros(n), DVector::zeros(n));
+                let c0 = process.contact_substeps();
+                process.propagate(k, &xp, &mut fp);
+                process.propagate(k, &xm, &mut fm);
+                assert_eq!(process.contact_substeps() - c0, 2 * contacts, "contact pattern changed");
+                let fd = (fp - fm) / (2.0 * delta);
+                let an = jac.column(col);
+                let err = (&fd - an).norm() / an.norm().max(1e-300);
+                worst = worst.max(err);
+            }
+            println!("substeps {substeps}: worst relative column error {worst:e}");
+            assert!(worst <= 1e-6, "substeps {substeps}: worst column error {worst:e}");
+        }
+    }
+
+    /// Without contact the product of the sub-step Jacobians is A_d.
+    #[test]
+    fn jacobian_without_contact_is_a_d() {
+        let rotor = paper_rotor();
+        let mut process = RotorProcess::new(&rotor, &settings(20, InputHold::CubicHermite)).unwrap();
+        let n = process.state_dim();
+        let x = DVector::zeros(n);
+        let mut next = DVector::zeros(n);
+        process.propagate(3, &x, &mut next);
+        let mut j = DMatrix::zeros(n, n);
+        process.jacobian(3, &x, &mut j);
+        let a_d = rotor.discretize(1e-3).unwrap().phi;
+        let n_eta = rotor.n_states();
+        let mut want = DMatrix::identity(n, n);
+        want.view_mut((0, 0), (n_eta, n_eta)).copy_from(&a_d);
+        let err = (&j - &want).norm() / want.norm();
+        assert!(err <= 1e-10, "{err:e}");
+    }
+
+    /// Before the first contact, 20 Hermite sub-steps per 1 ms follow the
+    /// truth integrator (10 µs) to the interpolation error of 50 µs steps;
+    /// held (ZOH) sub-steps are much worse.
+    #[test]
+    fn substeps_before_contact_follow_the_truth_integrator() {
+        let rotor = paper_rotor();
+        let mut sim = TruthIntegrator::new(&rotor, TruthSettings::default()).unwrap();
+        sim.advance_to(0.3);
+        let truth = sim.state();
+        let n_dof = rotor.n_dof();
+        let mut errors = Vec::new();
+        for hold in [InputHold::CubicHermite, InputHold::Zoh] {
+            let mut process = RotorProcess::new(&rotor, &settings(20, hold)).unwrap();
+            let n = process.state_dim();
+            let mut x = DVector::zeros(n);
+            let mut next = DVector::zeros(n);
+            for k in 0..300 {
+                process.propagate(k, &x, &mut next);
+                std::mem::swap(&mut x, &mut next);
+            }
+            let d = x.rows(0, n_dof) - truth.rows(0, n_dof);
+            errors.push(d.amax() / truth.rows(0, n_dof).amax());
+        }
+        println!(
+            "relative error at 0.3 s: Hermite {:.2e}, ZOH {:.2e}",
+            errors[0], errors[1]
+        );
+        assert!(errors[0] <= 1e-9, "Hermite sub-steps: {:e}", errors[0]);
+        assert!(
+            errors[1] >= 100.0 * errors[0],
+            "ZOH {:e} vs Hermite {:e}",
+            errors[1],
+            errors[0]
+        );
+    }
+
+    /// The reason for the sub-steps: in contact, the paper's single 1 ms
+    /// step with the held contact force has a Jacobian with spectral radius
+    /// above 1 (the model is unstable, READING.md), while the product of 20
+    /// sub-steps of 50 µs is below 1.
+    #[test]
+    fn single_step_is_unstable_in_contact_substeps_are_not() {
+        let rotor = paper_rotor();
+        let (k, x) = contact_state(&rotor);
+        let n_eta = rotor.n_states();
+        let mut radius = Vec::new();
+        for substeps in [1, 20] {
+            let mut process = RotorProcess::new(&rotor, &settings(substeps, InputHold::Zoh)).unwrap();
+            let n = process.state_dim();
+            let mut next = DVector::zeros(n);
+            process.propagate(k, &x, &mut next);
+            let j = match process.jacobian_structure() {
+                JacobianStructure::Dense => {
+                    let mut j = DMatrix::zeros(n, n);
+                    process.jacobian(k, &x, &mut j);
+                    j
+                }
+                JacobianStructure::BasePlusColumns { base, columns } => {
+                    let mut d = DMatrix::zeros(n, columns.len());
+                    process.jacobian(k, &x, &mut d);
+                    let mut j = base.clone();
+                    for (c, &col) in columns.iter().enumerate() {
+                        let mut dst = j.column_mut(col);
+                        dst += d.column(c);
+                    }
+                    j
+                }
+            };
+            // The mechanical block (the parameters have eigenvalue 1).
+            let block = j.view((0, 0), (n_eta, n_eta)).into_owned();
+            let r = block.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+            radius.push(r);
+        }
+        println!(
+            "spectral radius in contact: 1 step {:.4}, 20 sub-steps {:.4}",
+            radius[0], radius[1]
+        );
+        assert!(radius[0] > 1.0, "single step: spectral radius {}", radius[0]);
+        assert!(radius[1] < 1.0, "20 sub-steps: spectral radius {}", radius[1]);
+    }
+}

@@ -468,6 +468,18 @@ fn bad_input_is_rejected<B: Backend + Default>() {
             got: (3, 1)
         })
     );
+    // step() rejects it before predicting: nothing changes.
+    let x = filter.state().clone();
+    assert!(matches!(
+        filter.step(&[0.0; 5]),
+        Err(EkfError::DimensionMismatch {
+            what: "measurement z",
+            got: (5, 1),
+            ..
+        })
+    ));
+    assert_eq!(filter.state(), &x);
+    assert_eq!(filter.step_index(), 1);
     assert_eq!(
         filter.stats(),
         Stats {
