@@ -17,8 +17,13 @@
 //!
 //! A modal (eigenvector) form would make the step O(n), but for the paper's
 //! rotor the real eigenvector basis of A has a condition number of about
-//! 2.6e7 (stiffness-proportional damping spreads |λ| from 5e2 to 4e7 1/s),
-//! so it reproduces Φ only to 6e-9; it is not used for the truth.
+//! 2.6e7 (4.4e6 after balancing), so it reproduces Φ only to 6e-9; it is not
+//! used for the truth. The cause is the stiffness-proportional damping
+//! α = 0.002 s: every bending mode above 1/α = 500 rad/s is overdamped, and
+//! the slow root of each, −ω²α/2 + √((ω²α/2)² − ω²) → −1/α, so a dozen real
+//! eigenvalues per plane cluster at −500 1/s with nearly parallel
+//! eigenvectors. A block-diagonal (Schur plus Sylvester) form that keeps
+//! that cluster as one small dense block would avoid it.
 
 use nalgebra::{DMatrix, DVector};
 
