@@ -454,6 +454,63 @@ mod tests {
         assert_eq!((next[n_eta], next[n_eta + 1]), (1.0, 0.2));
     }
 
+    fn assembled_jacobian(process: &mut RotorProcess, k: u64, x: &DVector<f64>) -> DMatrix<f64> {
+        let n = x.len();
+        match process.jacobian_structure() {
+            JacobianStructure::Dense => {
+                let mut j = DMatrix::zeros(n, n);
+                process.jacobian(k, x, &mut j);
+                j
+            }
+            JacobianStructure::BasePlusColumns { base, columns } => {
+                let mut d = DMatrix::zeros(n, columns.len());
+                process.jacobian(k, x, &mut d);
+                let mut j = base.clone();
+                for (c, &col) in columns.iter().enumerate() {
+                    let mut dst = j.column_mut(col);
+                    dst += d.column(c);
+                }
+                j
+            }
+        }
+    }
+
+    /// Worst relative column error of the analytic Jacobian against central
+    /// differences of the whole sample map, asserting that the contact
+    /// pattern does not change under the perturbations.
+    fn fd_check(process: &mut RotorProcess, k: u64, x: &DVector<f64>) -> f64 {
+        let n = x.len();
+        let n_dof = process.n_mechanical() / 2;
+        let mut next = DVector::zeros(n);
+        let before = process.contact_substeps();
+        process.propagate(k, x, &mut next);
+        let contacts = process.contact_substeps() - before;
+        assert!(contacts > 0);
+        let jac = assembled_jacobian(process, k, x);
+        let mut worst = 0.0f64;
+        for col in 0..n {
+            // Steps of 1e-10 m (rad) for displacements, and 1e-5 m/s
+            // (rad/s) for rates: the map is linear in the rates except
+            // through the later displacements, and the columns of the
+            // rotation rates are small (|col| ~ 1e-2), so smaller steps
+            // only add rounding noise (observed 2e-6 at 1e-7 m/s).
+            let scale = if col < n_dof { 1e-3 } else { 1e2 };
+            let delta = 1e-7 * scale;
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[col] += delta;
+            xm[col] -= delta;
+            let (mut fp, mut fm) = (DVector::zeros(n), DVector::zeros(n));
+            let c0 = process.contact_substeps();
+            process.propagate(k, &xp, &mut fp);
+            process.propagate(k, &xm, &mut fm);
+            assert_eq!(process.contact_substeps() - c0, 2 * contacts, "contact pattern changed");
+            let fd = (fp - fm) / (2.0 * delta);
+            let an = jac.column(col);
+            worst = worst.max((&fd - an).norm() / an.norm().max(1e-300));
+        }
+        worst
+    }
+
     /// Central differences of the whole sample map (with the contact
     /// pattern unchanged by the perturbations) against the analytic
     /// Jacobian: the paper's single step, and the product of 20 sub-steps.
@@ -461,55 +518,38 @@ mod tests {
     fn jacobian_matches_finite_differences() {
         let rotor = paper_rotor();
         let (k, x) = contact_state(&rotor);
-        let n_dof = rotor.n_dof();
-        let n = x.len();
         for substeps in [1, 20] {
             let mut process = RotorProcess::new(&rotor, &settings(substeps, InputHold::CubicHermite)).unwrap();
-            let mut next = DVector::zeros(n);
-            let before = process.contact_substeps();
-            process.propagate(k, &x, &mut next);
-            let contacts = process.contact_substeps() - before;
-            assert!(contacts > 0);
-            let jac = match process.jacobian_structure() {
-                JacobianStructure::Dense => {
-                    let mut j = DMatrix::zeros(n, n);
-                    process.jacobian(k, &x, &mut j);
-                    j
-                }
-                JacobianStructure::BasePlusColumns { base, columns } => {
-                    let mut d = DMatrix::zeros(n, columns.len());
-                    process.jacobian(k, &x, &mut d);
-                    let mut j = base.clone();
-                    for (c, &col) in columns.iter().enumerate() {
-                        let mut dst = j.column_mut(col);
-                        dst += d.column(c);
-                    }
-                    j
-                }
-            };
-            let mut worst = 0.0f64;
-            for col in 0..n {
-                // Steps of 1e-10 m (rad) for displacements, and 1e-5 m/s
-                // (rad/s) for rates: the map is linear in the rates except
-                // through the later displacements, and the columns of the
-                // rotation rates are small (|col| ~ 1e-2), so smaller steps
-                // only add rounding noise (observed 2e-6 at 1e-7 m/s).
-                let scale = if col < n_dof { 1e-3 } else { 1e2 };
-                let delta = 1e-7 * scale;
-                let (mut xp, mut xm) = (x.clone(), x.clone());
-                xp[col] += delta;
-                xm[col] -= delta;
-                let (mut fp, mut fm) = (DVector::zeros(n), DVector::zeros(n));
-                let c0 = process.contact_substeps();
-                process.propagate(k, &xp, &mut fp);
-                process.propagate(k, &xm, &mut fm);
-                assert_eq!(process.contact_substeps() - c0, 2 * contacts, "contact pattern changed");
-                let fd = (fp - fm) / (2.0 * delta);
-                let an = jac.column(col);
-                let err = (&fd - an).norm() / an.norm().max(1e-300);
-                worst = worst.max(err);
-            }
+            let worst = fd_check(&mut process, k, &x);
             println!("substeps {substeps}: worst relative column error {worst:e}");
+            assert!(worst <= 1e-6, "substeps {substeps}: worst column error {worst:e}");
+        }
+    }
+
+    /// Two contact planes (here both at node 5, so their Jacobian columns
+    /// for y5, x5 coincide and add): state 76, one (k_s, μ) pair per plane.
+    #[test]
+    fn two_planes_have_two_parameter_pairs_and_a_correct_jacobian() {
+        let mut cfg = presets::paper();
+        let mut second = cfg.contacts[0].clone();
+        second.clearance = 1.6e-3;
+        cfg.contacts.push(second);
+        let rotor = Rotor::new(cfg).unwrap();
+        let (k, x74) = contact_state(&paper_rotor());
+        let mut x = DVector::zeros(76);
+        x.rows_mut(0, 74).copy_from(&x74);
+        x[74] = 0.5;
+        x[75] = 0.1;
+        // d5 = |(y5, x5)| exceeds both clearances.
+        assert!(x[16].hypot(x[17]) > 1.6e-3 + 1e-6);
+        for substeps in [1, 20] {
+            let mut process = RotorProcess::new(&rotor, &settings(substeps, InputHold::CubicHermite)).unwrap();
+            assert_eq!(process.state_dim(), 76);
+            assert_eq!((process.parameter_index(0), process.parameter_index(1)), (72, 74));
+            if let JacobianStructure::BasePlusColumns { columns, .. } = process.jacobian_structure() {
+                assert_eq!(columns, vec![16, 17, 72, 73, 16, 17, 74, 75]);
+            }
+            let worst = fd_check(&mut process, k, &x);
             assert!(worst <= 1e-6, "substeps {substeps}: worst column error {worst:e}");
         }
     }
@@ -584,23 +624,7 @@ mod tests {
             let n = process.state_dim();
             let mut next = DVector::zeros(n);
             process.propagate(k, &x, &mut next);
-            let j = match process.jacobian_structure() {
-                JacobianStructure::Dense => {
-                    let mut j = DMatrix::zeros(n, n);
-                    process.jacobian(k, &x, &mut j);
-                    j
-                }
-                JacobianStructure::BasePlusColumns { base, columns } => {
-                    let mut d = DMatrix::zeros(n, columns.len());
-                    process.jacobian(k, &x, &mut d);
-                    let mut j = base.clone();
-                    for (c, &col) in columns.iter().enumerate() {
-                        let mut dst = j.column_mut(col);
-                        dst += d.column(c);
-                    }
-                    j
-                }
-            };
+            let j = assembled_jacobian(&mut process, k, &x);
             // The mechanical block (the parameters have eigenvalue 1).
             let block = j.view((0, 0), (n_eta, n_eta)).into_owned();
             let r = block.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
