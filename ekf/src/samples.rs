@@ -204,6 +204,9 @@ pub fn random_problem(
 /// elements), so the Jacobian correction touches 4 columns and has rank 2.
 /// For 8 elements the measured indices are `[4, 5, 28, 29]` and the
 /// correction columns `[16, 72, 17, 73]`, as in eqs. (22) and (32).
+///
+/// # Panics
+/// If `elements < 2`.
 pub fn mesh_sized_problem(elements: usize, form: JacobianForm, seed: u64) -> RandomProblem {
     assert!(elements >= 2, "a mesh needs at least 2 elements");
     let n = mesh_state_dim(elements);
@@ -223,6 +226,10 @@ pub fn mesh_sized_problem(elements: usize, form: JacobianForm, seed: u64) -> Ran
 /// (`q_k ~ N(0, Q)`, `r_k ~ N(0, R)`) from a truth drawn as `x̂₀` plus
 /// `N(0, P₀)`. Returns the truths `x_1 … x_steps` and the measurements
 /// `z_1 … z_steps`.
+///
+/// # Panics
+/// If `P0`, `Q` or `R` is not positive definite (the sample problems'
+/// are).
 pub fn simulate(problem: &RandomProblem, steps: usize, seed: u64) -> (Vec<DVector<f64>>, Vec<Vec<f64>>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = problem.setup.x0.len();
