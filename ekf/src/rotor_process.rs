@@ -220,27 +220,15 @@ impl RotorProcess {
             self.speed.phi(t + h),
         );
         let m_u = self.unbalance_cols.len();
-        for (i, u) in cfg.unbalance.iter().enumerate() {
-            let me = u.mass * u.eccentricity;
-            let f_and_df = |w: f64, dw: f64, ph: f64| {
-                let (s, c) = (ph + u.phase).sin_cos();
-                let a = me * w * w;
-                let da = 2.0 * me * w * dw;
-                ([a * s, a * c], [da * s + a * w * c, da * c - a * w * s])
-            };
-            let (f0, d0) = f_and_df(w0, dw0, ph0);
-            let (f1, d1) = f_and_df(w1, dw1, ph1);
+        for i in 0..cfg.unbalance.len() {
+            let hu = self.rotor.unbalance_hermite(i, [w0, dw0, ph0], [w1, dw1, ph1], h);
             for comp in 0..2 {
                 let col = 2 * i + comp;
-                self.u0[self.unbalance_cols[col]] = f0[comp];
+                self.u0[self.unbalance_cols[col]] = hu.value[comp];
                 if self.hold == InputHold::CubicHermite {
-                    let (a0, b0, a1, b1) = (f0[comp], d0[comp], f1[comp], d1[comp]);
-                    // Hermite on [0, h]: u(s) = a0 + b0 s + c2 s² + c3 s³
-                    let c2 = (3.0 * (a1 - a0) / h - 2.0 * b0 - b1) / h;
-                    let c3 = (2.0 * (a0 - a1) / h + b0 + b1) / (h * h);
-                    self.c_hi[0][col] = b0;
-                    self.c_hi[1][col] = 2.0 * c2;
-                    self.c_hi[2][col] = 6.0 * c3;
+                    for (j, c) in hu.taylor.iter().enumerate() {
+                        self.c_hi[j][col] = c[comp];
+                    }
                 }
             }
         }

@@ -22,7 +22,7 @@ pub use contact::{ContactForce, NodeMotion};
 pub use discretize::{Discrete, discretize_polynomial};
 pub use error::ModelError;
 pub use linear::LinearMethod;
-pub use model::{InputLayout, Rotor};
+pub use model::{InputLayout, Rotor, UnbalanceHermite};
 pub use presets::Table1Reading;
 pub use truth::{InitialCondition, TruthIntegrator, TruthSettings, TruthState};
 pub use whirl::{Rub, Whirl, WhirlSummary, WhirlWindow};

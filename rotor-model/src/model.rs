@@ -38,6 +38,16 @@ pub struct InputLayout {
     pub n_inputs: usize,
 }
 
+/// An unbalance force over one step as a cubic in the time s since the start
+/// of the step (see [`Rotor::unbalance_hermite`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UnbalanceHermite {
+    /// (F_uy, F_ux) at the start of the step.
+    pub value: [f64; 2],
+    /// Coefficients of s, s²/2 and s³/6, each (y, x).
+    pub taylor: [[f64; 2]; 3],
+}
+
 /// An assembled, validated rotor. Build it with [`Rotor::new`].
 #[derive(Debug, Clone)]
 pub struct Rotor {
@@ -211,6 +221,38 @@ impl Rotor {
         let amp = u.mass * u.eccentricity * omega * omega;
         let (s, c) = (phi + u.phase).sin_cos();
         [amp * s, amp * c]
+    }
+
+    /// Unbalance force (F_uy, F_ux) of unbalance `i` and its time derivative,
+    /// at speed Ω, acceleration Ω̇ and angle φ (eq. 3 differentiated:
+    /// d/dt [a sin φ, a cos φ] with a = m_u γ Ω², ȧ = 2 m_u γ Ω Ω̇).
+    pub fn unbalance_force_and_rate(&self, i: usize, omega: f64, omega_dot: f64, phi: f64) -> ([f64; 2], [f64; 2]) {
+        let u = &self.config.unbalance[i];
+        let me = u.mass * u.eccentricity;
+        let (s, c) = (phi + u.phase).sin_cos();
+        let a = me * omega * omega;
+        let da = 2.0 * me * omega * omega_dot;
+        ([a * s, a * c], [da * s + a * omega * c, da * c - a * omega * s])
+    }
+
+    /// The cubic Hermite interpolant of unbalance `i` over a step of length
+    /// `h`, from (Ω, Ω̇, φ) at its start and end, as Taylor coefficients:
+    /// u(s) = value + c[0] s + c[1] s²/2 + c[2] s³/6, the form that
+    /// [`crate::discretize_polynomial`]'s Γ₁..Γ₃ multiply.
+    pub fn unbalance_hermite(&self, i: usize, start: [f64; 3], end: [f64; 3], h: f64) -> UnbalanceHermite {
+        let (f0, d0) = self.unbalance_force_and_rate(i, start[0], start[1], start[2]);
+        let (f1, d1) = self.unbalance_force_and_rate(i, end[0], end[1], end[2]);
+        let mut taylor = [[0.0; 2]; 3];
+        for comp in 0..2 {
+            let (a0, b0, a1, b1) = (f0[comp], d0[comp], f1[comp], d1[comp]);
+            // p(s) = a0 + b0 s + c2 s² + c3 s³ with p(h) = a1, p'(h) = b1
+            let c2 = (3.0 * (a1 - a0) / h - 2.0 * b0 - b1) / h;
+            let c3 = (2.0 * (a0 - a1) / h + b0 + b1) / (h * h);
+            taylor[0][comp] = b0;
+            taylor[1][comp] = 2.0 * c2;
+            taylor[2][comp] = 6.0 * c3;
+        }
+        UnbalanceHermite { value: f0, taylor }
     }
 
     /// Contact forces of every plane at state η and speed Ω, with the

@@ -462,27 +462,16 @@ impl TruthIntegrator {
         // unbalance: cubic Hermite on [0, h] → Taylor coefficients c0..c3
         let cfg = self.rotor.config();
         let m_u = self.unbalance_cols.len();
-        for (i, u) in cfg.unbalance.iter().enumerate() {
-            let me = u.mass * u.eccentricity;
-            let f_and_df = |w: f64, dw: f64, ph: f64| {
-                let (s, c) = (ph + u.phase).sin_cos();
-                let a = me * w * w;
-                let da = 2.0 * me * w * dw;
-                // d/dt [a sin φ, a cos φ] = [da sin + a w cos, da cos − a w sin]
-                ([a * s, a * c], [da * s + a * w * c, da * c - a * w * s])
-            };
-            let (f0, d0) = f_and_df(omega0, domega0, phi0);
-            let (f1, d1) = f_and_df(omega1, domega1, phi1);
+        for i in 0..cfg.unbalance.len() {
+            let hu = self
+                .rotor
+                .unbalance_hermite(i, [omega0, domega0, phi0], [omega1, domega1, phi1], h);
             for comp in 0..2 {
                 let col = 2 * i + comp;
-                let (a0, b0, a1, b1) = (f0[comp], d0[comp], f1[comp], d1[comp]);
-                let c2 = (3.0 * (a1 - a0) / h - 2.0 * b0 - b1) / h;
-                let c3 = (2.0 * (a0 - a1) / h + b0 + b1) / (h * h);
-                self.u0[self.unbalance_cols[col]] = a0;
-                // u(s) = c0 + c1 s + (2 c2) s²/2 + (6 c3) s³/6
-                self.c_hi[col] = b0;
-                self.c_hi[m_u + col] = 2.0 * c2;
-                self.c_hi[2 * m_u + col] = 6.0 * c3;
+                self.u0[self.unbalance_cols[col]] = hu.value[comp];
+                for (j, c) in hu.taylor.iter().enumerate() {
+                    self.c_hi[j * m_u + col] = c[comp];
+                }
             }
         }
         if let Some(g) = layout.gravity {
