@@ -27,6 +27,15 @@ pub const COMMUNICATION_POINT_TOLERANCE: f64 = 1e-12;
 /// FMPy's `isclose` (1e-9) does when it reaches the stop time.
 pub const STOP_TIME_TOLERANCE: f64 = 1e-9;
 
+/// The most internal steps one `fmi2DoStep` may take: 10⁶, about 1.5 s of
+/// computing on one core, and 10 s of simulated time at the default
+/// `internal_step`. A longer step is refused with `fmi2Error` before any
+/// work, so that no host can make one call run for hours: a huge step
+/// (10⁶ s are 10¹¹ internal steps), or a tiny `internal_step` (at 1e-12 s a
+/// 1 ms step is 10⁹). Found by the fuzz target `capi` (docs/reliability.md);
+/// split such a step into shorter communication steps.
+pub const MAX_INTERNAL_STEPS_PER_DO_STEP: u64 = 1_000_000;
+
 /// Where log messages go: status, category, message.
 pub type LogSink = Box<dyn Fn(Status, LogCategory, &str) + Send>;
 
@@ -95,7 +104,48 @@ fn lifecycle_code(s: SlaveState) -> u8 {
     LIFECYCLE.iter().position(|x| *x == s).expect("listed") as u8
 }
 
+/// The state of the state machine that a saved state restores: one in
+/// which `fmi2GetFMUstate` can have saved it. Decoded bytes can say
+/// anything; restoring "step in progress", from which not even
+/// `fmi2FreeInstance` leads on, leaked the instance (found by the fuzz
+/// target `capi`, docs/reliability.md).
+fn saved_lifecycle(code: u8) -> Outcome<SlaveState> {
+    match LIFECYCLE.get(usize::from(code)) {
+        Some(&s) if Function::GetFMUstate.allowed_in(s) => Ok(s),
+        Some(s) => Err(format!(
+            "the saved lifecycle state `{}` cannot have been saved",
+            s.name()
+        )),
+        None => Err(format!("invalid lifecycle state {code}")),
+    }
+}
+
 type Outcome<T> = Result<T, String>;
+
+impl<T> Saved<T> {
+    /// Checks what decoded bytes can get wrong and a saved state never has:
+    /// the lifecycle state (see [`saved_lifecycle`]), the variable table, and
+    /// finite times (a NaN time passed every continuity check of
+    /// `fmi2DoStep`; found by the fuzz target `capi`). Returns the lifecycle
+    /// state.
+    fn check(&self) -> Outcome<SlaveState> {
+        let lifecycle = saved_lifecycle(self.lifecycle)?;
+        if !self.values.conforms() {
+            return Err("the saved variables do not match this FMU's variable table".into());
+        }
+        for (what, t) in [("start time", self.start_time), ("time", self.time)] {
+            if !t.is_finite() {
+                return Err(format!("the saved {what} {t} is not finite"));
+            }
+        }
+        if let Some(t) = self.stop_time
+            && !t.is_finite()
+        {
+            return Err(format!("the saved stop time {t} is not finite"));
+        }
+        Ok(lifecycle)
+    }
+}
 
 /// One instance of the FMU with model `S`.
 pub struct Instance<S: Simulator> {
@@ -532,6 +582,14 @@ impl<S: Simulator> Instance<S> {
             let Some(sim) = me.sim.as_mut() else {
                 return Err("no model: the restored FMU state has none".into());
             };
+            let n = sim.steps_to(target);
+            if n > i128::from(MAX_INTERNAL_STEPS_PER_DO_STEP) {
+                return Err(format!(
+                    "the step from {cp:e} by {h:e} takes {n} internal steps of internal_step = {:e} s, more than \
+                     the {MAX_INTERNAL_STEPS_PER_DO_STEP} one fmi2DoStep may take: use shorter communication steps",
+                    me.values.real(Var::internal_step)
+                ));
+            }
             sim.apply_inputs(&me.values).map_err(|e| e.to_string())?;
             let before = sim.snapshot();
             sim.advance_to(target);
@@ -678,12 +736,7 @@ impl<S: Simulator> Instance<S> {
     }
 
     fn apply(&mut self, saved: Saved<S::Snapshot>) -> Outcome<()> {
-        let lifecycle = *LIFECYCLE
-            .get(saved.lifecycle as usize)
-            .ok_or_else(|| format!("invalid lifecycle state {}", saved.lifecycle))?;
-        if !saved.values.conforms() {
-            return Err("the saved variables do not match this FMU's variable table".into());
-        }
+        let lifecycle = saved.check()?;
         let old_values = std::mem::replace(&mut self.values, saved.values);
         let old_start = std::mem::replace(&mut self.start_time, saved.start_time);
         let result = match &saved.sim {
@@ -695,7 +748,20 @@ impl<S: Simulator> Instance<S> {
             Some(snapshot) => self
                 .ensure_sim()
                 .map_err(|e| format!("cannot rebuild the model of the saved state: {e}"))
-                .and_then(|()| self.sim.as_mut().expect("built").restore(snapshot)),
+                .and_then(|()| {
+                    let sim = self.sim.as_mut().expect("built");
+                    sim.restore(snapshot)?;
+                    // A saved model is never behind its time (each step ends
+                    // on the grid point of its end); forged bytes can say
+                    // otherwise, and the next step would silently run the gap.
+                    match sim.steps_to(saved.time) {
+                        n if n > 0 => Err(format!(
+                            "the saved model is {n} internal steps behind the saved time {:e}: the state is inconsistent",
+                            saved.time
+                        )),
+                        _ => Ok(()),
+                    }
+                }),
         };
         if let Err(e) = result {
             self.values = old_values;
@@ -772,9 +838,9 @@ impl<S: Simulator> Instance<S> {
             let payload = state_bytes::decode(&model_description().guid, bytes).map_err(|e| e.to_string())?;
             let saved: Saved<S::Snapshot> =
                 postcard::from_bytes(payload).map_err(|e| format!("the payload cannot be decoded: {e}"))?;
-            if LIFECYCLE.get(saved.lifecycle as usize).is_none() || !saved.values.conforms() {
-                return Err("the decoded state does not match this FMU's variable table".into());
-            }
+            saved
+                .check()
+                .map_err(|e| format!("the decoded state is invalid: {e}"))?;
             let handle = if *slot == 0 { next_handle() } else { *slot };
             me.saved.insert(handle, saved);
             *slot = handle;

@@ -11,7 +11,7 @@ mod simulator;
 mod state_bytes;
 mod variables;
 
-pub use instance::{COMMUNICATION_POINT_TOLERANCE, STOP_TIME_TOLERANCE};
+pub use instance::{COMMUNICATION_POINT_TOLERANCE, MAX_INTERNAL_STEPS_PER_DO_STEP, STOP_TIME_TOLERANCE};
 pub use pack::{PackError, documentation_files, write_fmu};
 pub use rotor::rotor_settings;
 pub use simulator::{ParamError, Values};

@@ -176,6 +176,10 @@ impl Simulator for RotorSim {
         self.truth.advance_to(t);
     }
 
+    fn steps_to(&self, t: f64) -> i128 {
+        i128::from(self.truth.grid_index(t)) - i128::from(self.truth.steps())
+    }
+
     fn write_outputs(&self, values: &mut Values) {
         use crate::simulator::Value::{Boolean, Real};
         use Var::*;

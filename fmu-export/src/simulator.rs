@@ -150,6 +150,12 @@ pub trait Simulator: Sized + Send + 'static {
     /// before `t`, within a tiny tolerance).
     fn advance_to(&mut self, t: f64);
 
+    /// The number of internal steps from the model's grid point to that of
+    /// `t`: what [`Simulator::advance_to`] would take if positive, and
+    /// negative if the model is past `t`. Lets the instance refuse a step
+    /// before doing any work.
+    fn steps_to(&self, t: f64) -> i128;
+
     /// Writes every output at the current grid point into `values`.
     fn write_outputs(&self, values: &mut Values);
 
