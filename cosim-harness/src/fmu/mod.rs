@@ -111,7 +111,7 @@ impl Fmu {
                 found: listing(names.iter().map(String::as_str).filter(|n| n.starts_with("binaries/"))),
             });
         }
-        if python::needs_libpython(description.generation_tool.as_deref(), &library) {
+        if python::needs_libpython(description.generation_tool.as_deref(), dir.path()) {
             python::ensure_libpython().map_err(|reason| HarnessError::Python {
                 path: path.clone(),
                 reason,
