@@ -90,6 +90,8 @@ pub struct Stats {
     pub refused: u64,
     /// States restored from forged (re-framed) bytes.
     pub forged_restores: u64,
+    /// Steps of more than twice the FMU's cap, refused as they must be.
+    pub cap_refusals: u64,
 }
 
 impl Stats {
@@ -104,6 +106,7 @@ impl Stats {
         self.instantiated += other.instantiated;
         self.refused += other.refused;
         self.forged_restores += other.forged_restores;
+        self.cap_refusals += other.cap_refusals;
     }
 
     /// Calls of `function` that returned `status`.
@@ -998,6 +1001,9 @@ impl<'a> Driver<'a> {
                  {estimate:e} internal steps (internal_step = {step:e}) returned {s}: the FMU must refuse \
                  non-finite or non-positive steps and more than {MAX_INTERNAL_STEPS_PER_DO_STEP} internal steps"
             ));
+        }
+        if must_refuse && !bad_args {
+            self.stats.cap_refusals += 1;
         }
         if s == OK || s == DISCARD {
             let work = estimate.max(0.0) + 1.0;
