@@ -7,4 +7,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 bash scripts/setup.sh
-cargo test --workspace --release --locked "$@"
+# `cargo test` links the rlib only; the FMU tests pack the cdylib
+# (target/release/libfmu_export.so), so build every artefact first.
+cargo build --workspace --release --locked
+cargo test --workspace --release --locked --no-fail-fast "$@"
