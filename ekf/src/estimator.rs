@@ -7,8 +7,9 @@ use rotor_model::Rotor;
 use rotor_model::contact::contact_force;
 use rotor_model::fe::{dof_x, dof_y};
 
+use crate::constrained::{CovarianceCorrection, ParameterProjection, ProjectionStats};
 use crate::rotor_process::RotorProcess;
-use crate::settings::EstimatorSettings;
+use crate::settings::{BoundEnforcement, EstimatorSettings};
 use crate::{Backend, Ekf, EkfError, FilterSetup, SelectionMeasurement, StateBound, StepStatus, StructuredFaer};
 
 /// The estimate at one contact plane.
@@ -37,6 +38,8 @@ pub struct ContactForceEstimator<B: Backend = StructuredFaer> {
     filter: Ekf<RotorProcess, SelectionMeasurement, B>,
     settings: EstimatorSettings,
     channels: Vec<String>,
+    /// The P-metric projection replacing the clamp (`bound_enforcement`).
+    projection: Option<ParameterProjection>,
 }
 
 impl<B: Backend> ContactForceEstimator<B> {
@@ -93,8 +96,9 @@ impl<B: Backend> ContactForceEstimator<B> {
         };
         let measurement = SelectionMeasurement::new(n, indices);
         let mut filter = Ekf::new(process, measurement, setup, backend)?;
+        let mut projection = None;
         if settings.clamp_parameters {
-            let bounds = (0..planes)
+            let bounds: Vec<StateBound> = (0..planes)
                 .flat_map(|p| {
                     let i = n_eta + 2 * p;
                     [
@@ -111,12 +115,27 @@ impl<B: Backend> ContactForceEstimator<B> {
                     ]
                 })
                 .collect();
-            filter.set_bounds(bounds)?;
+            let correction = match settings.bound_enforcement {
+                BoundEnforcement::Clamp => None,
+                BoundEnforcement::Project => Some(CovarianceCorrection::None),
+                BoundEnforcement::ProjectCovariance => Some(CovarianceCorrection::ActiveSet),
+            };
+            match correction {
+                None => filter.set_bounds(bounds)?,
+                Some(c) => {
+                    let mut proj = ParameterProjection::new(n, bounds, c)?;
+                    let (mut x, mut p) = (filter.state().clone(), filter.covariance().clone());
+                    proj.project(&mut x, &mut p);
+                    filter.set_estimate(&x, Some(&p))?;
+                    projection = Some(proj);
+                }
+            }
         }
         Ok(Self {
             filter,
             settings,
             channels,
+            projection,
         })
     }
 
@@ -126,7 +145,19 @@ impl<B: Backend> ContactForceEstimator<B> {
     /// # Errors
     /// [`EkfError::DimensionMismatch`] if `z` has the wrong length.
     pub fn step(&mut self, z: &[f64]) -> Result<StepStatus, EkfError> {
-        self.filter.step(z)
+        let status = self.filter.step(z)?;
+        if let (StepStatus::Updated { .. }, Some(proj)) = (&status, self.projection.as_mut()) {
+            let (mut x, mut p) = (self.filter.state().clone(), self.filter.covariance().clone());
+            proj.project(&mut x, &mut p);
+            self.filter.set_estimate(&x, Some(&p))?;
+        }
+        Ok(status)
+    }
+
+    /// Counters of the P-metric projection, if `bound_enforcement` selects
+    /// it (and `clamp_parameters` is set).
+    pub fn projection_stats(&self) -> Option<ProjectionStats> {
+        self.projection.as_ref().map(ParameterProjection::stats)
     }
 
     /// Prediction only (a missing sample).

@@ -484,6 +484,25 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         Ok(())
     }
 
+    /// Replaces the estimate `x̂` and, if given, the covariance `P` (for a
+    /// correction applied outside the filter, e.g. the projection of
+    /// [`crate::ParameterProjection`]). The step index and counters are kept.
+    ///
+    /// # Errors
+    /// [`EkfError::DimensionMismatch`] for a wrongly sized `x` or `p`;
+    /// [`EkfError::NonFinite`] for a non-finite entry.
+    pub fn set_estimate(&mut self, x: &DVector<f64>, p: Option<&DMatrix<f64>>) -> Result<(), EkfError> {
+        let n = self.x.len();
+        check_vector("corrected estimate x", x, n)?;
+        if let Some(p) = p {
+            check_shape("corrected covariance P", p, n, n)?;
+            check_finite_matrix("corrected covariance P", p)?;
+            self.p.copy_from(p);
+        }
+        self.x.copy_from(x);
+        Ok(())
+    }
+
     /// The bounds set by [`Ekf::set_bounds`].
     pub fn bounds(&self) -> &[StateBound] {
         &self.bounds

@@ -3,6 +3,7 @@
 #![warn(missing_docs)]
 
 mod backend;
+mod constrained;
 mod error;
 mod estimator;
 mod filter;
@@ -16,6 +17,7 @@ mod settings;
 mod validate;
 
 pub use backend::{Backend, DenseBackend, Jacobian, Observation, StructuredBackend};
+pub use constrained::{CovarianceCorrection, ParameterProjection, ProjectionOutcome, ProjectionStats};
 pub use error::EkfError;
 pub use estimator::{ContactEstimate, ContactForceEstimator};
 pub use filter::{Divergence, Ekf, FilterSetup, Stage, StateBound, Stats, StepStatus};
@@ -25,7 +27,7 @@ pub use model::{
 };
 pub use offline::{EstimateRecord, MeasurementRecord, estimates_to_csv, parse_measurements};
 pub use rotor_process::RotorProcess;
-pub use settings::{EstimatorSettings, InputHold, PAPER_SIGMA_ETA};
+pub use settings::{BoundEnforcement, EstimatorSettings, InputHold, PAPER_SIGMA_ETA};
 pub use validate::{PSD_FACTOR, SYMMETRY_RTOL, diagonal_covariance, isotropic_covariance};
 
 /// Dense back end on nalgebra's products: the literal reference.

@@ -21,6 +21,20 @@ pub enum InputHold {
     CubicHermite,
 }
 
+/// How [`EstimatorSettings::clamp_parameters`]'s bounds on k_s and μ are
+/// enforced after each update (see `constrained.rs` for the algebra).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BoundEnforcement {
+    /// Each entry clamped to its interval; `P` unchanged.
+    Clamp,
+    /// P-metric projection `min (z − x̂)ᵀ P⁻¹ (z − x̂)` (clarabel, reduced to
+    /// the bounded entries); `P` unchanged.
+    Project,
+    /// The projection, and `P` conditioned on the active bounds.
+    ProjectCovariance,
+}
+
 /// Settings of [`crate::ContactForceEstimator`]. `Default` is
 /// [`EstimatorSettings::stabilised`]; [`EstimatorSettings::paper`] is the
 /// configuration of the paper's Section 4.
@@ -81,6 +95,9 @@ pub struct EstimatorSettings {
     pub ks_max: f64,
     /// Upper bound of μ when clamping, > 0 (chosen here) (default: 2).
     pub mu_max: f64,
+    /// How the bounds are enforced when `clamp_parameters` is set (chosen
+    /// here, issue 7) (default: clamp).
+    pub bound_enforcement: BoundEnforcement,
 }
 
 impl Default for EstimatorSettings {
@@ -114,6 +131,7 @@ impl EstimatorSettings {
             clamp_parameters: false,
             ks_max: 100.0,
             mu_max: 2.0,
+            bound_enforcement: BoundEnforcement::Clamp,
         }
     }
 
@@ -142,6 +160,7 @@ impl EstimatorSettings {
             clamp_parameters: true,
             ks_max: 100.0,
             mu_max: 2.0,
+            bound_enforcement: BoundEnforcement::Clamp,
         }
     }
 
