@@ -216,6 +216,23 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 }
                 (n, columns.len())
             }
+            JacobianStructure::SparseImplicit { step, columns } => {
+                if step.dim() != n {
+                    return Err(EkfError::DimensionMismatch {
+                        what: "implicit step dimension",
+                        expected: (n, n),
+                        got: (step.dim(), step.dim()),
+                    });
+                }
+                if let Some(&index) = columns.iter().find(|&&c| c >= n) {
+                    return Err(EkfError::IndexOutOfRange {
+                        what: "Jacobian correction column",
+                        index,
+                        dim: n,
+                    });
+                }
+                (n, columns.len())
+            }
         };
         let measurement_structure = measurement.structure();
         if let MeasurementStructure::Selection(indices) = &measurement_structure {
@@ -311,6 +328,11 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             JacobianStructure::Dense => Jacobian::Dense(&self.jac_values),
             JacobianStructure::BasePlusColumns { base, columns } => Jacobian::BasePlusColumns {
                 base,
+                columns,
+                values: &self.jac_values,
+            },
+            JacobianStructure::SparseImplicit { step, columns } => Jacobian::SparseImplicit {
+                step,
                 columns,
                 values: &self.jac_values,
             },

@@ -16,7 +16,9 @@ pub mod scenario;
 mod settings;
 mod validate;
 
-pub use backend::{Backend, DenseBackend, Jacobian, Observation, StructuredBackend};
+pub use backend::{
+    Backend, DenseBackend, ImplicitStep, Jacobian, LuKind, Observation, SparseBackend, StructuredBackend,
+};
 pub use constrained::{CovarianceCorrection, ParameterProjection, ProjectionOutcome, ProjectionStats};
 pub use error::EkfError;
 pub use estimator::{ContactEstimate, ContactForceEstimator};
@@ -39,3 +41,6 @@ pub type DenseFaer = DenseBackend<Faer>;
 pub type StructuredFaer = StructuredBackend<Faer>;
 /// Structure-exploiting back end on nalgebra's products.
 pub type StructuredNalgebra = StructuredBackend<Nalgebra>;
+/// Sparse faer back end: the implicit step of `E η̇ = Ã η` on sparse LU
+/// factors.
+pub type SparseFaer = SparseBackend;

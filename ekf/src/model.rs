@@ -25,6 +25,18 @@ pub enum JacobianStructure {
         /// The columns in which `ΔF_k` may be non-zero.
         columns: Vec<usize>,
     },
+    /// `F_k = Φ + ΔF_k` with `Φ = L⁻¹ R` the implicit (trapezoidal) step of
+    /// the FE system `E η̇ = Ã η` on sparse factors ([`crate::ImplicitStep`],
+    /// extended by identity rows for the augmented parameters), and `ΔF_k`
+    /// in the listed columns as for [`JacobianStructure::BasePlusColumns`].
+    /// The sparse back end never forms `Φ`; the dense and structured back
+    /// ends use its dense form [`crate::ImplicitStep::dense_transition`].
+    SparseImplicit {
+        /// The implicit step (its symbolic LU is made once, here).
+        step: std::sync::Arc<crate::ImplicitStep>,
+        /// The columns in which `ΔF_k` may be non-zero.
+        columns: Vec<usize>,
+    },
 }
 
 /// How the Jacobian `H_k = ∂h/∂x` of a measurement model is given. Declared
@@ -63,7 +75,8 @@ pub trait ProcessModel {
     /// [`ProcessModel::propagate`] with the same `step` and `x`. `values` is
     /// zeroed before the call and is `n × n` for
     /// [`JacobianStructure::Dense`], or `n × r` (the non-zero columns of
-    /// `ΔF_k`) for [`JacobianStructure::BasePlusColumns`].
+    /// `ΔF_k`) for [`JacobianStructure::BasePlusColumns`] and
+    /// [`JacobianStructure::SparseImplicit`].
     fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>);
 }
 

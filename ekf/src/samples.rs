@@ -8,7 +8,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use crate::{FilterSetup, JacobianStructure, ProcessModel};
+use std::sync::Arc;
+
+use rotor_model::{Rotor, RotorConfig, presets};
+
+use crate::{EkfError, FilterSetup, ImplicitStep, JacobianStructure, LuKind, ProcessModel};
 
 /// One bilinear term `g · a · x[i] · x[j]` of a [`BilinearProcess`].
 #[derive(Debug, Clone, PartialEq)]
@@ -253,6 +257,272 @@ pub fn simulate(problem: &RandomProblem, steps: usize, seed: u64) -> (Vec<DVecto
                 .iter()
                 .enumerate()
                 .map(|(a, &i)| x[i] + noise[a])
+                .collect(),
+        );
+        truths.push(x.clone());
+    }
+    (truths, zs)
+}
+
+/// The paper's rotor (`rotor_model::presets::paper()`) with each of its 8
+/// elements cut into `refine` equal pieces: `8 · refine` elements, bearings
+/// at the end nodes, unbalance and contact at the middle node `4 refine + 1`
+/// (one-based), as in `rotor-model/benches/truth.rs`.
+///
+/// # Panics
+/// If `refine == 0`.
+pub fn refined_paper_config(refine: usize) -> RotorConfig {
+    assert!(refine >= 1, "refine must be at least 1");
+    let mut cfg = presets::paper();
+    cfg.elements = cfg
+        .elements
+        .iter()
+        .flat_map(|e| {
+            let mut f = e.clone();
+            f.length /= refine as f64;
+            std::iter::repeat_n(f, refine)
+        })
+        .collect();
+    let mid = 4 * refine + 1;
+    cfg.bearings[0].node = 1;
+    cfg.bearings[1].node = 8 * refine + 1;
+    for u in &mut cfg.unbalance {
+        u.node = mid;
+    }
+    for c in &mut cfg.contacts {
+        c.node = mid;
+    }
+    cfg
+}
+
+/// How an [`ImplicitRotorProcess`] declares its Jacobian; both give the
+/// same matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImplicitForm {
+    /// [`JacobianStructure::SparseImplicit`]: the sparse step itself.
+    Sparse,
+    /// [`JacobianStructure::BasePlusColumns`] with the dense `Φ` of the same
+    /// scheme as base (formed once, by a dense LU).
+    DenseBase,
+}
+
+/// The linear FE rotor stepped by the trapezoidal rule on sparse factors
+/// ([`ImplicitStep`]), augmented by two parameters `k_s, μ` (random walks),
+/// with two contact-shaped bilinear terms at the contact node `c`:
+///
+/// ```text
+/// f(ζ) = blockdiag(Φ, I₂) ζ + g_y a y_c k_s + g_x a x_c μ,
+/// g_y = L⁻¹ h e_(ẏ_c),   g_x = L⁻¹ h e_(ẋ_c)    (a force on node c, through the scheme)
+/// ```
+///
+/// Its Jacobian is `blockdiag(Φ, I₂)` plus 4 columns (`y_c, k_s, x_c, μ`,
+/// rank 2), the shape of eq. (20). The state is propagated on the sparse
+/// factors whatever the declared [`ImplicitForm`].
+#[derive(Debug, Clone)]
+pub struct ImplicitRotorProcess {
+    step: Arc<ImplicitStep>,
+    couplings: Vec<Coupling>,
+    form: ImplicitForm,
+}
+
+impl ImplicitRotorProcess {
+    /// The sparse step.
+    pub fn step(&self) -> &Arc<ImplicitStep> {
+        &self.step
+    }
+
+    /// The same model, declaring its Jacobian as `form`.
+    pub fn with_form(&self, form: ImplicitForm) -> Self {
+        Self { form, ..self.clone() }
+    }
+
+    /// The couplings.
+    pub fn couplings(&self) -> &[Coupling] {
+        &self.couplings
+    }
+
+    /// `f(x)`.
+    pub fn eval(&self, x: &DVector<f64>) -> DVector<f64> {
+        let mut out = DVector::zeros(x.len());
+        self.eval_into(x, &mut out);
+        out
+    }
+
+    fn eval_into(&self, x: &DVector<f64>, out: &mut DVector<f64>) {
+        let n = x.len();
+        let mut scratch = self.step.solve_scratch(1);
+        self.step.apply(
+            faer::MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, 1),
+            faer::MatRef::from_column_major_slice(x.as_slice(), n, 1),
+            &mut scratch,
+        );
+        for c in &self.couplings {
+            out.axpy(c.gain * x[c.i] * x[c.j], &c.direction, 1.0);
+        }
+    }
+}
+
+impl ProcessModel for ImplicitRotorProcess {
+    fn state_dim(&self) -> usize {
+        self.step.dim()
+    }
+
+    fn jacobian_structure(&self) -> JacobianStructure {
+        let columns = self.couplings.iter().flat_map(|c| [c.i, c.j]).collect();
+        match self.form {
+            ImplicitForm::Sparse => JacobianStructure::SparseImplicit {
+                step: Arc::clone(&self.step),
+                columns,
+            },
+            ImplicitForm::DenseBase => JacobianStructure::BasePlusColumns {
+                base: self.step.dense_transition().clone(),
+                columns,
+            },
+        }
+    }
+
+    fn propagate(&mut self, _step: u64, x: &DVector<f64>, x_next: &mut DVector<f64>) {
+        self.eval_into(x, x_next);
+    }
+
+    fn jacobian(&mut self, _step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
+        for (k, c) in self.couplings.iter().enumerate() {
+            values.column_mut(2 * k).axpy(c.gain * x[c.j], &c.direction, 0.0);
+            values.column_mut(2 * k + 1).axpy(c.gain * x[c.i], &c.direction, 0.0);
+        }
+    }
+}
+
+/// A filter problem on the real rotor: [`ImplicitRotorProcess`] for
+/// [`refined_paper_config`]`(refine)`, sampled at `h = 1 ms`.
+#[derive(Debug, Clone)]
+pub struct ImplicitRotorProblem {
+    /// The process model.
+    pub process: ImplicitRotorProcess,
+    /// Zero-based measured state indices: `y, x` of the original nodes 2
+    /// and 8 (one-based nodes `1 + refine` and `1 + 7 refine`).
+    pub measured: Vec<usize>,
+    /// Initial estimate and noise covariances (diagonal; the `stabilised`
+    /// configuration's standard deviations).
+    pub setup: FilterSetup,
+}
+
+/// Contact-shaped coupling gain `a` of [`ImplicitRotorProcess`] in N/m (a
+/// contact stiffness of the order of the paper's, scaled by `k_s`).
+pub const IMPLICIT_COUPLING_GAIN: f64 = 1e7;
+
+/// The [`ImplicitRotorProblem`] for `8 · refine` elements with LU kind
+/// `lu_kind`; `seed` draws `x̂₀` (ChaCha8).
+///
+/// Setup: `x̂₀` displacements `N(0, (1e-4 m)²)`, velocities
+/// `N(0, (1e-2 m/s)²)`, `k_s = 1`, `μ = 0.2`; `P₀ = diag(1e-8, 1e-6, 1,
+/// 0.25)` and `Q = diag((1e-6)², (3e-3)², (1e-3)², (1e-3)²)` over
+/// (displacements, velocities, k_s, μ); `R = (1e-6 m)² I₄`.
+///
+/// # Errors
+/// From the rotor model or the sparse factorisation.
+pub fn implicit_rotor_problem(
+    refine: usize,
+    form: ImplicitForm,
+    lu_kind: LuKind,
+    seed: u64,
+) -> Result<ImplicitRotorProblem, EkfError> {
+    let rotor = Rotor::new(refined_paper_config(refine))?;
+    let h = 1e-3;
+    let nd = rotor.n_dof();
+    let step = ImplicitStep::from_second_order(rotor.mass(), rotor.stiffness(), rotor.damping(), h, 2, lu_kind)?;
+    let n = step.dim();
+    let mid = 4 * refine + 1;
+    let (yc, xc) = (rotor.state_index_y(mid), rotor.state_index_x(mid));
+    let mut scratch = step.solve_scratch(1);
+    let mut direction = |dof: usize| {
+        let mut g = DVector::zeros(n);
+        g[nd + dof] = h;
+        step.solve_in_place(
+            faer::MatMut::from_column_major_slice_mut(g.as_mut_slice(), n, 1),
+            &mut scratch,
+        );
+        g
+    };
+    let couplings = vec![
+        Coupling {
+            direction: direction(yc),
+            gain: IMPLICIT_COUPLING_GAIN,
+            i: yc,
+            j: n - 2,
+        },
+        Coupling {
+            direction: direction(xc),
+            gain: IMPLICIT_COUPLING_GAIN,
+            i: xc,
+            j: n - 1,
+        },
+    ];
+    let measured = vec![
+        rotor.state_index_y(1 + refine),
+        rotor.state_index_x(1 + refine),
+        rotor.state_index_y(1 + 7 * refine),
+        rotor.state_index_x(1 + 7 * refine),
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut x0 = DVector::zeros(n);
+    let mut p0 = DVector::zeros(n);
+    let mut q = DVector::zeros(n);
+    for i in 0..nd {
+        x0[i] = 1e-4 * rng.sample::<f64, _>(StandardNormal);
+        x0[nd + i] = 1e-2 * rng.sample::<f64, _>(StandardNormal);
+        p0[i] = 1e-8;
+        p0[nd + i] = 1e-6;
+        q[i] = 1e-12;
+        q[nd + i] = 9e-6;
+    }
+    x0[n - 2] = 1.0;
+    x0[n - 1] = 0.2;
+    p0[n - 2] = 1.0;
+    p0[n - 1] = 0.25;
+    q[n - 2] = 1e-6;
+    q[n - 1] = 1e-6;
+    Ok(ImplicitRotorProblem {
+        process: ImplicitRotorProcess {
+            step: Arc::new(step),
+            couplings,
+            form,
+        },
+        measured,
+        setup: FilterSetup {
+            x0,
+            p0: DMatrix::from_diagonal(&p0),
+            q: DMatrix::from_diagonal(&q),
+            r: DMatrix::from_diagonal_element(4, 4, 1e-12),
+        },
+    })
+}
+
+/// Simulates `steps` steps of the problem's own model with Gaussian noise
+/// (diagonal `Q`, `R`) from `x̂₀` plus `N(0, P₀)`. Returns the truths and
+/// the measurements, as [`simulate`].
+pub fn simulate_implicit(
+    problem: &ImplicitRotorProblem,
+    steps: usize,
+    seed: u64,
+) -> (Vec<DVector<f64>>, Vec<Vec<f64>>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = problem.setup.x0.len();
+    let mut draw = |cov: &DMatrix<f64>, i: usize| cov[(i, i)].sqrt() * rng.sample::<f64, _>(StandardNormal);
+    let mut x = DVector::from_fn(n, |i, _| problem.setup.x0[i] + draw(&problem.setup.p0, i));
+    let mut truths = Vec::with_capacity(steps);
+    let mut zs = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        x = problem.process.eval(&x);
+        for i in 0..n {
+            x[i] += draw(&problem.setup.q, i);
+        }
+        zs.push(
+            problem
+                .measured
+                .iter()
+                .enumerate()
+                .map(|(a, &i)| x[i] + draw(&problem.setup.r, a))
                 .collect(),
         );
         truths.push(x.clone());

@@ -7,7 +7,7 @@ use common::{FORMS, MEAS, MeasKind, Textbook, build, rel_mat, rel_vec};
 use ekf::samples::{BilinearProcess, JacobianForm, mesh_sized_problem, random_problem, simulate};
 use ekf::{
     Backend, DenseFaer, DenseNalgebra, Divergence, Ekf, EkfError, FilterSetup, JacobianStructure, LinearMeasurement,
-    ProcessModel, SelectionMeasurement, Stage, Stats, StepStatus, StructuredFaer, StructuredNalgebra,
+    ProcessModel, SelectionMeasurement, SparseFaer, Stage, Stats, StepStatus, StructuredFaer, StructuredNalgebra,
     isotropic_covariance,
 };
 use nalgebra::{DMatrix, DVector};
@@ -540,3 +540,6 @@ suite!(dense_nalgebra, DenseNalgebra);
 suite!(dense_faer, DenseFaer);
 suite!(structured_faer, StructuredFaer);
 suite!(structured_nalgebra, StructuredNalgebra);
+// On these dense-Jacobian problems the sparse back end runs its structured
+// fallback; its own path is tested in `sparse_implicit.rs`.
+suite!(sparse_faer, SparseFaer);

@@ -71,7 +71,7 @@ impl<K: DenseKernels> Backend for DenseBackend<K> {
     }
 
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-        let f: &DMatrix<f64> = match f {
+        let f: &DMatrix<f64> = match f.densified() {
             Jacobian::Dense(f) => f,
             Jacobian::BasePlusColumns { base, columns, values } => {
                 self.f.copy_from(base);
@@ -81,6 +81,7 @@ impl<K: DenseKernels> Backend for DenseBackend<K> {
                 }
                 &self.f
             }
+            Jacobian::SparseImplicit { .. } => unreachable!("densified above"),
         };
         K::gemm(&mut self.tmp, false, 1.0, f, Op::N, p, Op::N);
         out.copy_from(q);

@@ -14,16 +14,17 @@
 //! | [`DenseBackend`] | forms `F`; two full products, `4 n³` flops | forms `I - K H`; two full products, `4 n³` flops |
 //! | [`StructuredBackend`] | `F₀ P` plus rank-`r` terms, lower half of `(F P) Fᵀ`: `3 n³` flops (faer), never forms `F` | `P + K Vᵀ + V Kᵀ`, lower half: `2 n² m` flops, never forms `K H` |
 //!
-//! A fourth back end, sparse faer (the implicit one-step scheme on
-//! `E η̇ = Ã η` with sparse LU/Cholesky factors, for fine meshes), is not
-//! implemented yet. It needs a third [`crate::JacobianStructure`] variant
-//! carrying the sparse `E` and `Ã` with their symbolic factorisation, and
-//! will implement [`Backend`] like the two here.
+//! | [`SparseBackend`] | for [`Jacobian::SparseImplicit`]: sparse `R P`, LU solves `L⁻¹ (·)` with `n` right-hand sides, twice; never forms `Φ` | as the structured one |
+//!
+//! The sparse back end's Jacobian is the implicit step of `E η̇ = Ã η`
+//! ([`ImplicitStep`]); the other back ends take its dense `Φ`.
 
 mod dense;
+mod sparse;
 mod structured;
 
 pub use dense::DenseBackend;
+pub use sparse::{ImplicitStep, LuKind, SparseBackend};
 pub use structured::StructuredBackend;
 
 use nalgebra::DMatrix;
@@ -42,6 +43,31 @@ pub enum Jacobian<'a> {
         /// The correction's non-zero columns (`n × r`).
         values: &'a DMatrix<f64>,
     },
+    /// `F = L⁻¹ R + Σ_c values[:, c] e_{columns[c]}ᵀ` with the sparse
+    /// implicit step `step`.
+    SparseImplicit {
+        /// The implicit step `Φ = L⁻¹ R`.
+        step: &'a ImplicitStep,
+        /// Columns touched by the correction.
+        columns: &'a [usize],
+        /// The correction's non-zero columns (`n × r`).
+        values: &'a DMatrix<f64>,
+    },
+}
+
+impl<'a> Jacobian<'a> {
+    /// The same Jacobian with a sparse implicit step replaced by its dense
+    /// `Φ` (for back ends without sparse kernels).
+    pub(crate) fn densified(self) -> Jacobian<'a> {
+        match self {
+            Jacobian::SparseImplicit { step, columns, values } => Jacobian::BasePlusColumns {
+                base: step.dense_transition(),
+                columns,
+                values,
+            },
+            other => other,
+        }
+    }
 }
 
 /// The measurement Jacobian of one update, as the back end sees it.

@@ -67,7 +67,8 @@ impl<K: DenseKernels> Backend for StructuredBackend<K> {
     }
 
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-        match f {
+        match f.densified() {
+            Jacobian::SparseImplicit { .. } => unreachable!("densified above"),
             Jacobian::Dense(f) => {
                 K::gemm(&mut self.g, false, 1.0, f, Op::N, p, Op::N);
                 out.copy_from(q);
