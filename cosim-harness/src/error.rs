@@ -49,7 +49,7 @@ pub enum HarnessError {
     Python { path: PathBuf, reason: String },
 
     /// `fmi2Instantiate` returned NULL (a GUID mismatch, for example).
-    #[error("instantiating `{instance}` from {path} failed: fmi2Instantiate returned NULL ({messages})")]
+    #[error("instantiating `{instance}` from {path} failed: {messages}")]
     Instantiate {
         instance: String,
         path: PathBuf,

@@ -64,7 +64,7 @@ fn a_discarded_step_ends_the_run_with_the_data_kept() {
 }
 
 #[test]
-fn an_fmu_error_ends_the_run_and_quotes_the_fmu() {
+fn a_pythonfmu_fatal_error_or_discard_ends_the_run_and_quotes_the_fmu() {
     let tmp = tempfile::tempdir().unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/Failing.py");
     let o = Command::new(python())
@@ -75,24 +75,36 @@ fn an_fmu_error_ends_the_run_and_quotes_the_fmu() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = "[experiment]\nstop_time = 1.0\nstep = 0.01\n\
-                [[fmu]]\nname = \"rotor\"\nfile = \"builtin:RotorContact\"\n\
-                [[fmu]]\nname = \"bad\"\nfile = \"Failing.fmu\"\nparameters = { fail_at = 0.25 }\n";
-    std::fs::write(tmp.path().join("error.toml"), text).unwrap();
-    let (code, stdout, stderr) = rotorsim(tmp.path(), &["run", "error.toml", "--out", "out", "--quiet"]);
-    assert_eq!(code, 3, "stdout: {stdout}\nstderr: {stderr}");
-    let out = tmp.path().join("out");
-    let s = summary(&out);
-    assert_eq!(s["outcome"], "failed");
-    assert_eq!(s["instance"], "bad");
-    assert_eq!(s["status"], "fmi2Error");
-    assert_eq!(s["time_s"].as_f64().unwrap(), 0.25);
-    let message = s["message"].as_str().unwrap();
-    assert!(message.contains("deliberate failure at t = 0.25"), "{message}");
-    let csv = Csv::read(&out.join("results.csv")).unwrap();
-    assert_eq!(csv.rows.len(), 26, "t = 0, 0.01, …, 0.25");
-    assert_eq!(csv.column("bad.t_out").unwrap()[25], 0.25);
-    assert_eq!(csv.column("rotor.d5").unwrap().len(), 26);
+    // pythonfmu 0.7.0 turns an exception in do_step into fmi2Fatal and a
+    // `False` into fmi2Discard, and logs only with loggingOn (and then with
+    // a NULL category, which the harness's logger must survive).
+    for (mode, status, needle) in [
+        ("raise", "fmi2Fatal", "RuntimeError('deliberate failure at t = 0.25')"),
+        ("false", "fmi2Discard", "deliberate refusal at t = 0.25"),
+    ] {
+        let text = format!(
+            "[experiment]\nstop_time = 1.0\nstep = 0.01\n\
+             [[fmu]]\nname = \"rotor\"\nfile = \"builtin:RotorContact\"\n\
+             [[fmu]]\nname = \"bad\"\nfile = \"Failing.fmu\"\nlogging = true\n\
+             parameters = {{ fail_at = 0.25, mode = \"{mode}\" }}\n"
+        );
+        std::fs::write(tmp.path().join("error.toml"), text).unwrap();
+        let (code, stdout, stderr) = rotorsim(tmp.path(), &["run", "error.toml", "--out", mode, "--quiet"]);
+        assert_eq!(code, 3, "{mode}: stdout: {stdout}\nstderr: {stderr}");
+        let out = tmp.path().join(mode);
+        let s = summary(&out);
+        assert_eq!(s["outcome"], "failed");
+        assert_eq!(s["instance"], "bad");
+        assert_eq!(s["function"], "fmi2DoStep");
+        assert_eq!(s["status"], status);
+        assert_eq!(s["time_s"].as_f64().unwrap(), 0.25);
+        let message = s["message"].as_str().unwrap();
+        assert!(message.contains(needle), "{mode}: {message}");
+        let csv = Csv::read(&out.join("results.csv")).unwrap();
+        assert_eq!(csv.rows.len(), 26, "t = 0, 0.01, …, 0.25");
+        assert_eq!(csv.column("bad.t_out").unwrap()[25], 0.25);
+        assert_eq!(csv.column("time").unwrap()[25], 0.25);
+    }
 }
 
 #[test]

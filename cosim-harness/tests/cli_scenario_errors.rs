@@ -199,7 +199,7 @@ fn guid_mismatch() {
     assert_error(
         code,
         &err,
-        &["instantiating `rotor` from ", "guid.fmu failed: fmi2Instantiate returned NULL (the FMU logged: ", "GUID"],
+        &["instantiating `rotor` from ", "guid.fmu failed: fmi2Instantiate returned NULL; the FMU logged: fmi2Instantiate: GUID {00000000-0000-0000-0000-000000000000} does not match"],
     );
 }
 

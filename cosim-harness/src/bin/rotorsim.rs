@@ -23,6 +23,7 @@ use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use cosim_harness::fmu::{self, Fmu};
 use cosim_harness::{Outcome, Plan, PlanOptions, RunOptions, builtin};
+use fmu_export::fmi2::Status;
 use fmu_export::fmi2::model_description::VariableType;
 
 #[derive(Parser)]
@@ -57,7 +58,7 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Echo FMU log messages at or above this level to stderr.
+        /// Echo FMU log messages with at least this status to stderr (they are always captured for reports).
         #[arg(long, value_enum)]
         fmu_log: Option<LogLevel>,
     },
@@ -106,12 +107,13 @@ enum Kind {
     Stabilised,
 }
 
+/// The least FMU status whose messages are echoed.
 #[derive(Clone, Copy, ValueEnum)]
 enum LogLevel {
+    All,
+    Warning,
+    Discard,
     Error,
-    Warn,
-    Info,
-    Trace,
 }
 
 fn main() {
@@ -140,12 +142,11 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
             if let Some(p) = python {
                 cosim_harness::set_python(p);
             }
-            fmu::logs::install();
             fmu::logs::set_echo(fmu_log.map(|l| match l {
-                LogLevel::Error => log::Level::Error,
-                LogLevel::Warn => log::Level::Warn,
-                LogLevel::Info => log::Level::Info,
-                LogLevel::Trace => log::Level::Trace,
+                LogLevel::All => Status::fmi2OK,
+                LogLevel::Warning => Status::fmi2Warning,
+                LogLevel::Discard => Status::fmi2Discard,
+                LogLevel::Error => Status::fmi2Error,
             }));
             run_scenario(&scenario, &out, rotor_fmu, no_plots, quiet)
         }

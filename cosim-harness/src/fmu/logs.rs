@@ -1,17 +1,17 @@
-//! Capturing the FMUs' log messages.
+//! The FMUs' log messages.
 //!
-//! The `fmi` crate hands every FMU logger call to the `log` crate (target:
-//! the instance name, module path `"logger"`). [`install`] makes a
-//! capturing backend the process's logger, so that when an FMU fails, the
-//! harness can report what the FMU said. The buffer keeps the last
-//! [`CAPACITY`] messages, so a chatty FMU cannot grow memory on a long run.
-//!
-//! The `fmi` crate maps an FMU's status to a log level: fmi2OK → Info,
-//! fmi2Warning → Warn, fmi2Discard → Trace, fmi2Error and fmi2Fatal → Error.
+//! Every FMU instance gets the harness's own logger callback (see
+//! [`super::raw`]), which records each message here with the instance it
+//! came from. When an FMU call fails, the harness quotes the messages the
+//! instance logged during that call ([`mark`], [`summary_since`]). The
+//! buffer keeps the last [`CAPACITY`] messages, so a chatty FMU cannot grow
+//! memory on a long run.
 
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+
+use fmu_export::fmi2::Status;
 
 /// How many messages are kept.
 pub const CAPACITY: usize = 10_000;
@@ -21,103 +21,65 @@ pub const CAPACITY: usize = 10_000;
 pub struct FmuMessage {
     /// Position in the process-wide sequence of messages.
     pub seq: u64,
-    /// The instance name the FMU passed to its logger.
+    /// The instance (the harness's name for it).
     pub instance: String,
-    /// Level, from the FMU's status (see the module docs).
-    pub level: log::Level,
-    /// The message text.
+    /// The status the FMU gave, `None` for a value outside FMI 2.0's six.
+    pub status: Option<Status>,
+    /// The log category (empty if the FMU passed NULL).
+    pub category: String,
+    /// The text, printf-formatted.
     pub message: String,
 }
 
-struct Capture {
-    buffer: Mutex<VecDeque<FmuMessage>>,
-    seq: AtomicU64,
-    /// 0: echo nothing; else echo messages at or above this level
-    /// (1 = Error … 5 = Trace) to stderr.
-    echo: AtomicUsize,
-}
+static BUFFER: Mutex<VecDeque<FmuMessage>> = Mutex::new(VecDeque::new());
+static SEQ: AtomicU64 = AtomicU64::new(0);
+/// 0: echo nothing; k > 0: echo messages with status ≥ k − 1 to stderr.
+static ECHO: AtomicUsize = AtomicUsize::new(0);
 
-static CAPTURE: Capture = Capture {
-    buffer: Mutex::new(VecDeque::new()),
-    seq: AtomicU64::new(0),
-    echo: AtomicUsize::new(0),
-};
-static INSTALLED: OnceLock<bool> = OnceLock::new();
-static WARNED: AtomicBool = AtomicBool::new(false);
-
-impl log::Log for Capture {
-    fn enabled(&self, _: &log::Metadata) -> bool {
-        true
+/// Records one message (called by the logger callback).
+pub fn record(instance: String, status: Option<Status>, category: String, message: String) {
+    let seq = SEQ.fetch_add(1, Ordering::SeqCst) + 1;
+    let echo = ECHO.load(Ordering::Relaxed);
+    if echo != 0 && status.is_none_or(|s| s as usize + 1 >= echo) {
+        let s = status.map_or("invalid status", Status::name);
+        eprintln!("[{instance} {s} {category}] {message}");
     }
-
-    fn log(&self, record: &log::Record) {
-        // Only the FMU logger callback of the `fmi` crate; its own traces
-        // are not kept.
-        if record.module_path() != Some("logger") {
-            return;
-        }
-        let seq = self.seq.fetch_add(1, Ordering::SeqCst) + 1;
-        let msg = FmuMessage {
-            seq,
-            instance: record.target().to_owned(),
-            level: record.level(),
-            message: record.args().to_string(),
-        };
-        let echo = self.echo.load(Ordering::Relaxed);
-        if echo != 0 && (msg.level as usize) <= echo {
-            eprintln!("[{} {}] {}", msg.instance, msg.level, msg.message);
-        }
-        let mut buf = self.buffer.lock().unwrap_or_else(|e| e.into_inner());
-        if buf.len() == CAPACITY {
-            buf.pop_front();
-        }
-        buf.push_back(msg);
+    let mut buf = BUFFER.lock().unwrap_or_else(|e| e.into_inner());
+    if buf.len() == CAPACITY {
+        buf.pop_front();
     }
-
-    fn flush(&self) {}
+    buf.push_back(FmuMessage {
+        seq,
+        instance,
+        status,
+        category,
+        message,
+    });
 }
 
-/// Installs the capturing backend as the `log` logger, once. Returns false
-/// if another logger was installed first (then nothing is captured).
-pub fn install() -> bool {
-    *INSTALLED.get_or_init(|| {
-        let ok = log::set_logger(&CAPTURE).is_ok();
-        if ok {
-            log::set_max_level(log::LevelFilter::Trace);
-        }
-        ok
-    })
-}
-
-/// Echo FMU messages at or above `level` to stderr (`None`: echo nothing).
-pub fn set_echo(level: Option<log::Level>) {
-    CAPTURE.echo.store(level.map_or(0, |l| l as usize), Ordering::Relaxed);
+/// Echo FMU messages with at least `status` to stderr (`None`: none).
+pub fn set_echo(status: Option<Status>) {
+    ECHO.store(status.map_or(0, |s| s as usize + 1), Ordering::Relaxed);
 }
 
 /// The sequence number of the latest message; pass it to
 /// [`messages_since`] to get what came after.
 pub fn mark() -> u64 {
-    CAPTURE.seq.load(Ordering::SeqCst)
+    SEQ.load(Ordering::SeqCst)
 }
 
 /// The messages of `instance` after `mark`, oldest first.
 pub fn messages_since(instance: &str, mark: u64) -> Vec<FmuMessage> {
-    let buf = CAPTURE.buffer.lock().unwrap_or_else(|e| e.into_inner());
+    let buf = BUFFER.lock().unwrap_or_else(|e| e.into_inner());
     buf.iter()
         .filter(|m| m.seq > mark && m.instance == instance)
         .cloned()
         .collect()
 }
 
-/// The messages of `instance` after `mark` as one line, for error reports:
-/// "the FMU logged: …", or a note that it logged nothing.
+/// The messages of `instance` after `mark` as one line for a report: "the
+/// FMU logged: …", or that it logged nothing.
 pub fn summary_since(instance: &str, mark: u64) -> String {
-    if !install() {
-        if !WARNED.swap(true, Ordering::Relaxed) {
-            eprintln!("cosim-harness: another `log` backend is installed; FMU messages are not captured");
-        }
-        return "FMU messages are not captured: another log backend is installed".to_owned();
-    }
     let msgs = messages_since(instance, mark);
     if msgs.is_empty() {
         "the FMU logged no message".to_owned()
@@ -132,26 +94,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn captures_only_fmu_logger_records_per_instance() {
-        assert!(install());
+    fn messages_are_kept_per_instance_and_in_order() {
         let m = mark();
-        let rec = |target: &str, module: Option<&'static str>, text: &str| {
-            log::logger().log(
-                &log::Record::builder()
-                    .args(format_args!("{text}"))
-                    .level(log::Level::Error)
-                    .target(target)
-                    .module_path(module)
-                    .build(),
-            )
-        };
-        rec("unit-a", Some("logger"), "first");
-        rec("unit-b", Some("logger"), "other instance");
-        rec("unit-a", Some("fmi::fmi2"), "crate trace, not kept");
-        rec("unit-a", Some("logger"), "second");
+        record("unit-a".into(), Some(Status::fmi2Error), "logStatusError".into(), "first".into());
+        record("unit-b".into(), Some(Status::fmi2OK), String::new(), "other instance".into());
+        record("unit-a".into(), None, String::new(), "second".into());
         let got: Vec<_> = messages_since("unit-a", m).into_iter().map(|m| m.message).collect();
         assert_eq!(got, ["first", "second"]);
         assert_eq!(summary_since("unit-a", m), "the FMU logged: first | second");
         assert_eq!(summary_since("unit-c", m), "the FMU logged no message");
+        assert_eq!(messages_since("unit-a", mark()), []);
     }
 }

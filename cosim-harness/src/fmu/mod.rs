@@ -9,12 +9,15 @@
 //! so the unpacked folder) alive until the slave is dropped; the folder is
 //! deleted when the last of the `Fmu` and its slaves is gone.
 //!
+//! The instances themselves run on the `fmi` crate's raw bindings with the
+//! harness's own callbacks ([`raw`]: a NULL-safe logger, see there why).
 //! FMU log messages are captured ([`logs`]) and quoted in every error and
 //! failure report.
 
 pub mod description;
 pub mod logs;
 pub mod python;
+mod raw;
 
 use std::collections::HashMap;
 use std::ffi::CString;
@@ -24,8 +27,6 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use fmi::fmi2::import::Fmi2Import;
-use fmi::fmi2::instance::{CoSimulation as _, Common as _, InstanceCS};
-use fmi::fmi2::{Fmi2Error, Fmi2Res};
 use fmi::traits::FmiImport as _;
 use fmu_export::fmi2::Status;
 use fmu_export::fmi2::model_description::{BaseType, Causality, ScalarVariable, VariableType};
@@ -54,7 +55,6 @@ impl std::fmt::Debug for Fmu {
 impl Fmu {
     /// Unpacks and checks the FMU at `path` (see the module docs).
     pub fn load(path: &Path) -> Result<Fmu, HarnessError> {
-        logs::install();
         let path = path.to_owned();
         if !path.is_file() {
             return Err(HarnessError::MissingFmu { path });
@@ -178,33 +178,24 @@ impl Fmu {
         if name.is_empty() || name.contains('\0') {
             return Err(HarnessError::setting("name", format!("{name:?}"), "a non-empty instance name without NUL"));
         }
+        let identifier = &self.description.model.co_simulation.model_identifier;
+        let binding = catch_unwind(AssertUnwindSafe(|| self.import.binding(identifier)))
+            .map_err(|_| "the fmi crate panicked while loading the binary".to_owned())
+            .and_then(|r| r.map_err(|e| e.to_string()))
+            .map_err(|reason| HarnessError::LoadLibrary {
+                path: self.path.clone(),
+                reason,
+            })?;
         let mark = logs::mark();
-        let made = catch_unwind(AssertUnwindSafe(|| self.import.instantiate_cs(name, false, logging_on)));
-        let instance = match made {
-            Ok(Ok(i)) => i,
-            Ok(Err(fmi::Error::Instantiation)) => {
-                return Err(HarnessError::Instantiate {
-                    instance: name.to_owned(),
-                    path: self.path.clone(),
-                    messages: logs::summary_since(name, mark),
-                });
-            }
-            Ok(Err(e)) => {
-                return Err(HarnessError::LoadLibrary {
-                    path: self.path.clone(),
-                    reason: e.to_string(),
-                });
-            }
-            Err(_) => {
-                return Err(HarnessError::Instantiate {
-                    instance: name.to_owned(),
-                    path: self.path.clone(),
-                    messages: "the fmi crate panicked while loading the binary".to_owned(),
-                });
-            }
-        };
+        let uri = self.import.canonical_resource_path_string();
+        let raw = raw::RawInstance::instantiate(binding, name, &self.description.model.guid, &uri, logging_on)
+            .map_err(|reason| HarnessError::Instantiate {
+                instance: name.to_owned(),
+                path: self.path.clone(),
+                messages: format!("{reason}; {}", logs::summary_since(name, mark)),
+            })?;
         Ok(Slave {
-            instance,
+            raw,
             import: Arc::clone(&self.import),
             name: name.to_owned(),
         })
@@ -272,7 +263,7 @@ impl CallFailure {
 /// Field order matters: the instance is freed (`fmi2FreeInstance`) before
 /// the import (and with it the unpacked binary) can go.
 pub struct Slave {
-    instance: InstanceCS,
+    raw: raw::RawInstance,
     import: Arc<Fmi2Import>,
     name: String,
 }
@@ -286,60 +277,41 @@ impl std::fmt::Debug for Slave {
     }
 }
 
-fn status_of(r: Result<Fmi2Res, Fmi2Error>) -> Status {
-    match r {
-        Ok(Fmi2Res::OK) => Status::fmi2OK,
-        Ok(Fmi2Res::Warning) => Status::fmi2Warning,
-        Ok(Fmi2Res::Pending) => Status::fmi2Pending,
-        Err(Fmi2Error::Discard) => Status::fmi2Discard,
-        Err(Fmi2Error::Error) => Status::fmi2Error,
-        Err(Fmi2Error::Fatal) | Err(Fmi2Error::TypesPlatformMismatch(_)) => Status::fmi2Fatal,
-    }
-}
-
 impl Slave {
     /// The instance name.
     pub fn name(&self) -> &str {
         &self.name
     }
 
-    /// Runs one FMU call: OK and Warning pass, anything else (and a status
-    /// outside the six, on which the `fmi` crate panics) is a failure with
-    /// the FMU's messages.
+    /// Runs one FMU call: OK and Warning pass; anything else, or a status
+    /// outside FMI 2.0's six, is a failure with the FMU's messages.
     fn call(
         &mut self,
         function: &'static str,
-        f: impl FnOnce(&mut InstanceCS) -> Result<Fmi2Res, Fmi2Error>,
+        f: impl FnOnce(&mut raw::RawInstance) -> raw::RawStatus,
     ) -> Result<(), CallFailure> {
         let mark = logs::mark();
-        let status = match catch_unwind(AssertUnwindSafe(|| f(&mut self.instance))) {
-            Ok(r) => status_of(r),
-            Err(_) => {
-                return Err(CallFailure {
-                    instance: self.name.clone(),
-                    function,
-                    status: Status::fmi2Fatal,
-                    messages: format!(
-                        "it returned a value that is not an fmi2Status; {}",
-                        logs::summary_since(&self.name, mark)
-                    ),
-                });
-            }
+        let fail = |status: Status, prefix: String, name: &str| CallFailure {
+            instance: name.to_owned(),
+            function,
+            status,
+            messages: format!("{prefix}{}", logs::summary_since(name, mark)),
         };
-        match status {
-            Status::fmi2OK | Status::fmi2Warning => Ok(()),
-            status => Err(CallFailure {
-                instance: self.name.clone(),
-                function,
-                status,
-                messages: logs::summary_since(&self.name, mark),
-            }),
+        match catch_unwind(AssertUnwindSafe(|| f(&mut self.raw))) {
+            Ok(Ok(Status::fmi2OK | Status::fmi2Warning)) => Ok(()),
+            Ok(Ok(status)) => Err(fail(status, String::new(), &self.name)),
+            Ok(Err(v)) => Err(fail(
+                Status::fmi2Fatal,
+                format!("it returned {v}, which is not an fmi2Status; "),
+                &self.name,
+            )),
+            Err(_) => Err(fail(Status::fmi2Fatal, "the call panicked; ".to_owned(), &self.name)),
         }
     }
 
     /// `fmi2SetupExperiment` + `fmi2EnterInitializationMode`.
     pub fn enter_initialization(&mut self, start: f64, stop: Option<f64>) -> Result<(), CallFailure> {
-        self.call("fmi2SetupExperiment", |i| i.setup_experiment(None, start, stop))?;
+        self.call("fmi2SetupExperiment", |i| i.setup_experiment(start, stop))?;
         self.call("fmi2EnterInitializationMode", |i| i.enter_initialization_mode())
     }
 
@@ -350,7 +322,7 @@ impl Slave {
 
     /// `fmi2DoStep(t, h, noSetFMUStatePriorToCurrentPoint = true)`.
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), CallFailure> {
-        self.call("fmi2DoStep", |i| i.do_step(t, h, true))
+        self.call("fmi2DoStep", |i| i.do_step(t, h))
     }
 
     /// `fmi2Terminate`.
@@ -413,19 +385,13 @@ impl Slave {
                 Value::Boolean(v[0])
             }
             BaseType::String => {
-                let mut v = [CString::default()];
-                let mark = logs::mark();
-                let r = catch_unwind(AssertUnwindSafe(|| self.instance.get_string(&[vr], &mut v)));
-                if !matches!(r, Ok(Ok(()))) {
-                    return Err(CallFailure {
-                        instance: self.name.clone(),
-                        function: "fmi2GetString",
-                        status: Status::fmi2Error,
-                        messages: logs::summary_since(&self.name, mark),
-                    });
-                }
-                let [s] = v;
-                Value::String(s.to_string_lossy().into_owned())
+                let mut out = None;
+                self.call("fmi2GetString", |i| {
+                    let (s, v) = i.get_string(vr);
+                    out = v;
+                    s
+                })?;
+                Value::String(out.unwrap_or_default())
             }
         })
     }
@@ -437,23 +403,13 @@ impl Slave {
             Value::Integer(i) => self.set_integer(&[vr], &[*i]),
             Value::Boolean(b) => self.set_boolean(&[vr], &[*b]),
             Value::String(s) => {
-                let mark = logs::mark();
                 let c = CString::new(s.as_str()).map_err(|_| CallFailure {
                     instance: self.name.clone(),
                     function: "fmi2SetString",
                     status: Status::fmi2Error,
                     messages: "the string holds a NUL character".to_owned(),
                 })?;
-                let r = catch_unwind(AssertUnwindSafe(|| self.instance.set_string(&[vr], &[c])));
-                match r {
-                    Ok(Ok(())) => Ok(()),
-                    _ => Err(CallFailure {
-                        instance: self.name.clone(),
-                        function: "fmi2SetString",
-                        status: Status::fmi2Error,
-                        messages: logs::summary_since(&self.name, mark),
-                    }),
-                }
+                self.call("fmi2SetString", |i| i.set_string(vr, &c))
             }
         }
     }
