@@ -1,13 +1,20 @@
-//! One EKF predict + update per iteration, on every back end, for
-//! paper-shaped state sizes of meshes with 8, 16, 32, 64 and 128 elements
-//! (`n = 2·4·(elements + 1) + 2` = 74, 138, 266, 522, 1034; 4 selected
-//! measurements; a rank-2 Jacobian correction in 4 columns).
+//! One EKF predict + update per iteration, on every back end, on the real
+//! rotor: `rotor_model::presets::paper()` refined to 8, 16, 32, 64 and 128
+//! elements (`ekf::samples::refined_paper_config`; `n = 2·4·(elements + 1)
+//! + 2` = 74, 138, 266, 522, 1034), its `M`, `K`, `D` stepped by the
+//! trapezoidal rule at 1 ms (`ekf::samples::implicit_rotor_problem`), 4
+//! sensors (y, x at the original nodes 2 and 8), a rank-2 contact-shaped
+//! Jacobian correction in 4 columns at the middle node. The sparse back end
+//! runs the step on sparse LU factors; the dense and structured back ends
+//! run the dense `Φ` of the same scheme (formed once).
 //!
-//! The matrices are synthetic (`ekf::samples::mesh_sized_problem`) until the
-//! rotor model's `A_d` is wired in; the cost of a step does not depend on
-//! the values. Run with `cargo bench -p ekf`; after criterion's own report a
-//! table of medians and speed-ups over dense nalgebra is printed, read back
-//! from criterion's `estimates.json` files.
+//! A second group, `lu_solve_n_rhs`, times the kernel behind issue 8's
+//! question: `L⁻¹ B` for a dense `n × n` `B` at 128 elements, with faer's
+//! simplicial and supernodal sparse LU and with a dense LU of the same `L`.
+//!
+//! Run with `cargo bench -p ekf --bench step`; after criterion's own report
+//! a table of medians and speed-ups over dense nalgebra is printed, read
+//! back from criterion's `estimates.json` files.
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -15,22 +22,25 @@ use std::time::Duration;
 
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, BenchmarkId, Criterion};
-use ekf::samples::{JacobianForm, RandomProblem, mesh_sized_problem, mesh_state_dim, simulate};
-use ekf::{Backend, DenseFaer, DenseNalgebra, Ekf, SelectionMeasurement, StepStatus, StructuredFaer};
+use ekf::samples::{ImplicitForm, ImplicitRotorProblem, implicit_rotor_problem, mesh_state_dim, simulate_implicit};
+use ekf::{
+    Backend, DenseFaer, DenseNalgebra, Ekf, ImplicitStep, LuKind, SelectionMeasurement, SparseFaer, StepStatus,
+    StructuredFaer,
+};
 
 const GROUP: &str = "ekf_step";
 const ELEMENTS: [usize; 5] = [8, 16, 32, 64, 128];
-const BACKENDS: [&str; 3] = ["dense-nalgebra", "dense-faer", "structured-faer"];
+const BACKENDS: [&str; 4] = ["dense-nalgebra", "dense-faer", "structured-faer", "sparse-faer"];
 
 fn bench_backend<B: Backend + Default>(
     group: &mut BenchmarkGroup<'_, WallTime>,
     elements: usize,
-    problem: &RandomProblem,
+    problem: &ImplicitRotorProblem,
     zs: &[Vec<f64>],
 ) {
     let n = problem.setup.x0.len();
     let mut filter = Ekf::new(
-        problem.process.with_form(JacobianForm::BasePlusColumns),
+        problem.process.with_form(ImplicitForm::Sparse),
         SelectionMeasurement::new(n, problem.measured.clone()),
         problem.setup.clone(),
         B::default(),
@@ -52,15 +62,60 @@ fn bench_step(c: &mut Criterion) {
     let mut group = c.benchmark_group(GROUP);
     group
         .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(2))
-        .sample_size(10);
+        .measurement_time(Duration::from_secs(2));
     for elements in ELEMENTS {
-        let problem = mesh_sized_problem(elements, JacobianForm::BasePlusColumns, 1);
-        let (_, zs) = simulate(&problem, 64, 2);
+        group.sample_size(if elements >= 64 { 10 } else { 20 });
+        let problem =
+            implicit_rotor_problem(elements / 8, ImplicitForm::Sparse, LuKind::Auto, 1).expect("valid rotor problem");
+        let (_, zs) = simulate_implicit(&problem, 64, 2);
         bench_backend::<DenseNalgebra>(&mut group, elements, &problem, &zs);
         bench_backend::<DenseFaer>(&mut group, elements, &problem, &zs);
         bench_backend::<StructuredFaer>(&mut group, elements, &problem, &zs);
+        bench_backend::<SparseFaer>(&mut group, elements, &problem, &zs);
     }
+    group.finish();
+}
+
+const SOLVE_GROUP: &str = "lu_solve_n_rhs";
+const SOLVE_KINDS: [&str; 3] = ["sparse-simplicial", "sparse-supernodal", "dense-lu"];
+
+/// `L⁻¹ B`, `B` dense `n × n`, at 128 elements (n = 1034).
+fn bench_solve(c: &mut Criterion) {
+    let rotor = rotor_model::Rotor::new(ekf::samples::refined_paper_config(16)).expect("valid rotor");
+    let step = |kind| {
+        ImplicitStep::from_second_order(rotor.mass(), rotor.stiffness(), rotor.damping(), 1e-3, 2, kind)
+            .expect("non-singular")
+    };
+    let simplicial = step(LuKind::Simplicial);
+    let supernodal = step(LuKind::Supernodal);
+    let n = simplicial.dim();
+    let b = faer::Mat::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 13) % 17) as f64 - 8.0);
+    let mut x = b.clone();
+    let mut group = c.benchmark_group(SOLVE_GROUP);
+    group
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(2))
+        .sample_size(10);
+    for (name, s) in [(SOLVE_KINDS[0], &simplicial), (SOLVE_KINDS[1], &supernodal)] {
+        let mut scratch = s.solve_scratch(n);
+        group.bench_function(BenchmarkId::new(name, 128), |bch| {
+            bch.iter(|| {
+                x.copy_from(&b);
+                s.solve_in_place(x.as_mut(), &mut scratch);
+                black_box(x[(0, 0)])
+            })
+        });
+    }
+    let l = simplicial.lhs_dense();
+    let dense = faer::Mat::<f64>::from_fn(n, n, |i, j| l[(i, j)]);
+    let lu = dense.partial_piv_lu();
+    group.bench_function(BenchmarkId::new(SOLVE_KINDS[2], 128), |bch| {
+        bch.iter(|| {
+            x.copy_from(&b);
+            faer::linalg::solvers::SolveCore::solve_in_place_with_conj(&lu, faer::Conj::No, x.as_mut());
+            black_box(x[(0, 0)])
+        })
+    });
     group.finish();
 }
 
@@ -79,8 +134,12 @@ fn criterion_home() -> Option<PathBuf> {
 
 /// Median point estimate in seconds, from criterion's `estimates.json`.
 fn median_seconds(home: &Path, backend: &str, elements: usize) -> Option<f64> {
+    median_in(home, GROUP, backend, elements)
+}
+
+fn median_in(home: &Path, group: &str, backend: &str, elements: usize) -> Option<f64> {
     let path = home
-        .join(GROUP)
+        .join(group)
         .join(backend)
         .join(elements.to_string())
         .join("new")
@@ -113,6 +172,17 @@ fn print_table() {
         }
         println!("{row}");
     }
+    println!(
+        "\nL⁻¹ B with a dense n × n B, 128 elements (n = {}):\n",
+        mesh_state_dim(128)
+    );
+    println!("| solver | median | vs dense LU |\n|---|---:|---:|");
+    let dense = median_in(&home, SOLVE_GROUP, SOLVE_KINDS[2], 128);
+    for k in SOLVE_KINDS {
+        if let (Some(t), Some(t0)) = (median_in(&home, SOLVE_GROUP, k, 128), dense) {
+            println!("| {k} | {} | {:.2}× |", fmt_time(t), t0 / t);
+        }
+    }
 }
 
 fn fmt_time(t: f64) -> String {
@@ -126,8 +196,12 @@ fn fmt_time(t: f64) -> String {
 }
 
 fn main() {
+    // Single-threaded everywhere (faer's dense LU solve follows the global
+    // setting; the back ends pass `Par::Seq` themselves).
+    faer::set_global_parallelism(faer::Par::Seq);
     let mut criterion = Criterion::default().configure_from_args();
     bench_step(&mut criterion);
+    bench_solve(&mut criterion);
     criterion.final_summary();
     print_table();
 }

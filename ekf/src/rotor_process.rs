@@ -460,6 +460,7 @@ mod tests {
                 }
                 j
             }
+            JacobianStructure::SparseImplicit { .. } => unreachable!("RotorProcess declares no sparse step"),
         }
     }
 
