@@ -8,6 +8,7 @@ mod error;
 mod estimator;
 mod filter;
 mod linalg;
+mod mhe;
 mod model;
 mod offline;
 mod rotor_process;
@@ -24,6 +25,7 @@ pub use error::EkfError;
 pub use estimator::{ContactEstimate, ContactForceEstimator};
 pub use filter::{Divergence, Ekf, FilterSetup, Stage, StateBound, Stats, StepStatus};
 pub use linalg::{DenseKernels, Faer, Nalgebra, Op};
+pub use mhe::{LinearWindow, WindowSolution, solve_window};
 pub use model::{
     JacobianStructure, LinearMeasurement, MeasurementModel, MeasurementStructure, ProcessModel, SelectionMeasurement,
 };
