@@ -125,11 +125,17 @@ pub fn library_candidates() -> Vec<PathBuf> {
 /// packed from the library next to the running binary.
 pub fn rotor_fmu(explicit: Option<&Path>) -> Result<ProvidedFmu, HarnessError> {
     if let Some(p) = explicit {
-        return Ok(ProvidedFmu::file(p.to_owned(), format!("{} (--rotor-fmu)", p.display())));
+        return Ok(ProvidedFmu::file(
+            p.to_owned(),
+            format!("{} (--rotor-fmu)", p.display()),
+        ));
     }
     if let Some(p) = std::env::var_os("ROTORSIM_ROTOR_FMU") {
         let p = PathBuf::from(p);
-        return Ok(ProvidedFmu::file(p.clone(), format!("{} (ROTORSIM_ROTOR_FMU)", p.display())));
+        return Ok(ProvidedFmu::file(
+            p.clone(),
+            format!("{} (ROTORSIM_ROTOR_FMU)", p.display()),
+        ));
     }
     let candidates = library_candidates();
     let Some(lib) = candidates.iter().find(|p| p.is_file()) else {
@@ -138,7 +144,11 @@ pub fn rotor_fmu(explicit: Option<&Path>) -> Result<ProvidedFmu, HarnessError> {
                 "no libfmu_export.so next to the running binary (looked at {}); build it with \
                  `cargo build --release -p fmu-export` (or run rotorsim through `cargo run --release -p cosim-harness \
                  --bin rotorsim`), or pass --rotor-fmu PATH / set ROTORSIM_ROTOR_FMU",
-                candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+                candidates
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         });
     };

@@ -33,7 +33,9 @@ pub enum HarnessError {
     NotCoSimulation { path: PathBuf },
 
     /// The FMU has no binary for this platform.
-    #[error("{path} has no linux64 binary: expected binaries/linux64/{identifier}.so, the archive's binaries are: {found}")]
+    #[error(
+        "{path} has no linux64 binary: expected binaries/linux64/{identifier}.so, the archive's binaries are: {found}"
+    )]
     NoBinary {
         path: PathBuf,
         identifier: String,

@@ -194,7 +194,9 @@ impl Plan {
         let mut session = Session {
             real: (0..n).map(|i| vec![0.0; self.instances[i].reads.real.len()]).collect(),
             integer: (0..n).map(|i| vec![0; self.instances[i].reads.integer.len()]).collect(),
-            boolean: (0..n).map(|i| vec![false; self.instances[i].reads.boolean.len()]).collect(),
+            boolean: (0..n)
+                .map(|i| vec![false; self.instances[i].reads.boolean.len()])
+                .collect(),
             plan: self,
             slaves,
             started,
@@ -357,7 +359,7 @@ impl Session {
                 max_d5 = Some(max_d5.map_or(d5, |m: f64| m.max(d5)));
                 let f = fc_y.hypot(fc_x);
                 max_force = Some(max_force.map_or(f, |m: f64| m.max(f)));
-                if done % stride == 0 {
+                if done.is_multiple_of(stride) {
                     traces.push(t, y5, x5, d5, fc_y, fc_x, states.iter().map(|s| s.estimate));
                 }
             }
@@ -516,10 +518,14 @@ impl Summary {
         let f = |x: Option<f64>, unit: &str| x.map_or("n/a".to_owned(), |v| format!("{v:.3}{unit}"));
         s.push_str(&format!("scenario {}: ", self.scenario));
         match &self.outcome {
-            Outcome::Completed => s.push_str(&format!("completed {} steps to t = {} s", self.steps_done, self.end_time_s)),
-            Outcome::Interrupted { time_s } => {
-                s.push_str(&format!("INTERRUPTED at t = {time_s} s after {} steps", self.steps_done))
-            }
+            Outcome::Completed => s.push_str(&format!(
+                "completed {} steps to t = {} s",
+                self.steps_done, self.end_time_s
+            )),
+            Outcome::Interrupted { time_s } => s.push_str(&format!(
+                "INTERRUPTED at t = {time_s} s after {} steps",
+                self.steps_done
+            )),
             Outcome::Failed {
                 instance,
                 function,

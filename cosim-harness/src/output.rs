@@ -143,7 +143,9 @@ impl CsvStream {
             let _ = write!(self.line, "{v:?}");
         }
         self.line.push('\n');
-        self.w.write_all(self.line.as_bytes()).map_err(HarnessError::io(&self.path))?;
+        self.w
+            .write_all(self.line.as_bytes())
+            .map_err(HarnessError::io(&self.path))?;
         self.rows += 1;
         Ok(())
     }
@@ -193,7 +195,10 @@ mod tests {
         out.remove_stale().unwrap();
         assert!(!dir.join("orbit.png").exists());
         assert!(dir.join("summary.json").exists());
-        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let left: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(left.len(), 2, "no temporary files left: {left:?}");
     }
 }

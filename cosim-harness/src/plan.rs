@@ -344,12 +344,17 @@ impl Plan {
                             ),
                         ));
                     }
-                    let (cfg, _) = fmu_export::rotor_settings(&fmu_export::Values::start(), 0.0).map_err(|e| {
+                    let (mut cfg, _) = fmu_export::rotor_settings(&fmu_export::Values::start(), 0.0).map_err(|e| {
                         HarnessError::Estimator {
                             name: spec.name.clone(),
                             reason: e.to_string(),
                         }
                     })?;
+                    // The estimator knows no external force (ekf takes an
+                    // unknown one as zero); without the FMU's F_ext input
+                    // column the model is exactly rotor_model::presets::paper(),
+                    // the default of `rotorsim estimate` too.
+                    cfg.external_force = None;
                     cfg
                 }
             };
@@ -368,7 +373,11 @@ impl Plan {
                 ));
             }
             let truth = ["Fc_y", "Fc_x"].map(|n| {
-                let vr = instances[ri].fmu.variable(n).expect("checked by is_rotor_contact").value_reference;
+                let vr = instances[ri]
+                    .fmu
+                    .variable(n)
+                    .expect("checked by is_rotor_contact")
+                    .value_reference;
                 instances[ri].reads.slot(ri, BaseType::Real, vr)
             });
             estimators.push(EstimatorPlan {
@@ -403,19 +412,17 @@ impl Plan {
                 }
             }
             None => {
-                for i in 0..instances.len() {
-                    let vars: Vec<ScalarVariable> = instances[i]
-                        .fmu
+                for (i, inst) in instances.iter_mut().enumerate() {
+                    let fmu = Arc::clone(&inst.fmu);
+                    let outputs = fmu
                         .description()
                         .model
                         .variables
                         .iter()
-                        .filter(|v| fmu::is_output(v) && fmu::base_type(v) != BaseType::String)
-                        .cloned()
-                        .collect();
-                    for v in vars {
-                        let slot = instances[i].reads.slot(i, fmu::base_type(&v), v.value_reference);
-                        columns.push((format!("{}.{}", instances[i].name, v.name), Column::Var(slot)));
+                        .filter(|v| fmu::is_output(v) && fmu::base_type(v) != BaseType::String);
+                    for v in outputs {
+                        let slot = inst.reads.slot(i, fmu::base_type(v), v.value_reference);
+                        columns.push((format!("{}.{}", inst.name, v.name), Column::Var(slot)));
                     }
                 }
             }
@@ -430,7 +437,10 @@ impl Plan {
         if file.record.measurements {
             for (e, est) in estimators.iter().enumerate() {
                 for (c, m) in est.measurement_names.iter().enumerate() {
-                    columns.push((format!("{}.z.{m}", est.name), Column::Measurement { est: e, channel: c }));
+                    columns.push((
+                        format!("{}.z.{m}", est.name),
+                        Column::Measurement { est: e, channel: c },
+                    ));
                 }
             }
         }
@@ -515,11 +525,14 @@ impl Plan {
 }
 
 fn index_of(instances: &[InstancePlan], name: &str, field: &str) -> Result<usize, HarnessError> {
-    instances.iter().position(|i| i.name == name).ok_or_else(|| HarnessError::UnknownInstance {
-        field: field.to_owned(),
-        name: name.to_owned(),
-        defined: instances.iter().map(|i| i.name.as_str()).collect::<Vec<_>>().join(", "),
-    })
+    instances
+        .iter()
+        .position(|i| i.name == name)
+        .ok_or_else(|| HarnessError::UnknownInstance {
+            field: field.to_owned(),
+            name: name.to_owned(),
+            defined: instances.iter().map(|i| i.name.as_str()).collect::<Vec<_>>().join(", "),
+        })
 }
 
 /// (instance, variable) of "instance.variable".

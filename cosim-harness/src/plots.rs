@@ -75,7 +75,12 @@ fn font() -> Result<(), String> {
         .clone()
 }
 
-const ESTIMATE_COLOURS: [RGBColor; 4] = [RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(255, 127, 14), RGBColor(148, 103, 189)];
+const ESTIMATE_COLOURS: [RGBColor; 4] = [
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+];
 
 /// Finite range of `values` with 5 % margins; `fallback` if there is none.
 fn range(values: impl Iterator<Item = f64>, fallback: (f64, f64)) -> (f64, f64) {
@@ -174,7 +179,11 @@ pub fn draw(out: &mut OutputDir, tr: &Traces, r0: f64) -> Result<Vec<String>, Ha
         names.push(name.to_owned());
     }
     let t_range = (tr.t[0], *tr.t.last().expect("not empty"));
-    let t_range = if t_range.1 > t_range.0 { t_range } else { (t_range.0, t_range.0 + 1.0) };
+    let t_range = if t_range.1 > t_range.0 {
+        t_range
+    } else {
+        (t_range.0, t_range.0 + 1.0)
+    };
     // d5 with the clearance, mm.
     let d5_est: Vec<(&str, Vec<f64>)> = tr
         .estimators
@@ -198,8 +207,18 @@ pub fn draw(out: &mut OutputDir, tr: &Traces, r0: f64) -> Result<Vec<String>, Ha
     )?;
     // Forces, kN.
     for (name, label, truth, pick) in [
-        ("force_y.png", "F_cy", &tr.fc_y, (|e: &Estimate| e.fc_y) as fn(&Estimate) -> f64),
-        ("force_x.png", "F_cx", &tr.fc_x, (|e: &Estimate| e.fc_x) as fn(&Estimate) -> f64),
+        (
+            "force_y.png",
+            "F_cy",
+            &tr.fc_y,
+            (|e: &Estimate| e.fc_y) as fn(&Estimate) -> f64,
+        ),
+        (
+            "force_x.png",
+            "F_cx",
+            &tr.fc_x,
+            (|e: &Estimate| e.fc_x) as fn(&Estimate) -> f64,
+        ),
     ] {
         let truth_kn: Vec<f64> = truth.iter().map(|v| v * 1e-3).collect();
         let est: Vec<(&str, Vec<f64>)> = tr
@@ -338,7 +357,15 @@ mod tests {
                 k_s: 1.0,
                 mu: 0.2,
             };
-            tr.push(t, d * a.sin(), d * a.cos(), d, 1000.0 * a.sin(), 1000.0 * a.cos(), [est].into_iter());
+            tr.push(
+                t,
+                d * a.sin(),
+                d * a.cos(),
+                d,
+                1000.0 * a.sin(),
+                1000.0 * a.cos(),
+                [est].into_iter(),
+            );
         }
         let names = draw(&mut out, &tr, 1.55e-3).unwrap();
         assert_eq!(names, ["orbit.png", "d5.png", "force_y.png", "force_x.png"]);

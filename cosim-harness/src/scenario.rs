@@ -235,7 +235,10 @@ pub struct AnalysisSpec {
 
 impl Default for AnalysisSpec {
     fn default() -> Self {
-        Self { rotor: None, plots: true }
+        Self {
+            rotor: None,
+            plots: true,
+        }
     }
 }
 
@@ -314,7 +317,11 @@ impl ScenarioFile {
         }
         let span = e.stop_time - e.start_time;
         if !(e.step.is_finite() && e.step > 0.0) {
-            return Err(HarnessError::setting("experiment.step", e.step, "a finite number > 0 (seconds)"));
+            return Err(HarnessError::setting(
+                "experiment.step",
+                e.step,
+                "a finite number > 0 (seconds)",
+            ));
         }
         if e.step > span * (1.0 + 1e-12) {
             return Err(HarnessError::setting(
@@ -409,7 +416,11 @@ impl ScenarioFile {
     /// The number of communication steps and the time of step `k`:
     /// `t_k = start + k·step`, the last one clipped to `stop_time`.
     pub fn grid(&self) -> Grid {
-        Grid::new(self.experiment.start_time, self.experiment.stop_time, self.experiment.step)
+        Grid::new(
+            self.experiment.start_time,
+            self.experiment.stop_time,
+            self.experiment.step,
+        )
     }
 }
 
@@ -510,7 +521,10 @@ mod tests {
             );
         }
         let m = message(&format!("[experiment]\nstop_time = -1.0\n{MINIMAL}"));
-        assert!(m.contains("`experiment.stop_time` = -1") && m.contains("> start_time = 0"), "{m}");
+        assert!(
+            m.contains("`experiment.stop_time` = -1") && m.contains("> start_time = 0"),
+            "{m}"
+        );
         let m = message(&format!("[experiment]\nstep = 10.0\n{MINIMAL}"));
         assert!(m.contains("at most stop_time − start_time = 5"), "{m}");
     }
@@ -520,22 +534,33 @@ mod tests {
         let m = message(&format!("[experiment]\nstepsize = 1e-3\n{MINIMAL}"));
         assert!(m.contains("unknown field `stepsize`"), "{m}");
         let m = message(&format!("[experiment]\nalgorithm = \"euler\"\n{MINIMAL}"));
-        assert!(m.contains("euler") && m.contains("gauss-seidel") && m.contains("jacobi"), "{m}");
+        assert!(
+            m.contains("euler") && m.contains("gauss-seidel") && m.contains("jacobi"),
+            "{m}"
+        );
         let m = message(&format!("{MINIMAL}colour = 1\n"));
         assert!(m.contains("unknown field `colour`"), "{m}");
         let m = message(&format!("{MINIMAL}[[estimator]]\nname = \"e\"\nkind = \"magic\"\n"));
-        assert!(m.contains("magic") && m.contains("paper") && m.contains("stabilised"), "{m}");
+        assert!(
+            m.contains("magic") && m.contains("paper") && m.contains("stabilised"),
+            "{m}"
+        );
     }
 
     #[test]
     fn names_noise_and_builtins_are_checked() {
         let m = message(&format!("{MINIMAL}[[fmu]]\nname = \"rotor\"\nfile = \"x.fmu\"\n"));
-        assert!(m.contains("`fmu[1].name` = \"rotor\"") && m.contains("`fmu[0].name` has it"), "{m}");
+        assert!(
+            m.contains("`fmu[1].name` = \"rotor\"") && m.contains("`fmu[0].name` has it"),
+            "{m}"
+        );
         let m = message("[[fmu]]\nname = \"a.b\"\nfile = \"x.fmu\"\n");
         assert!(m.contains("`fmu[0].name` = \"a.b\""), "{m}");
         let m = message("[[fmu]]\nname = \"a\"\nfile = \"builtin:Other\"\n");
         assert!(m.contains("builtin:RotorContact, builtin:PDController"), "{m}");
-        let m = message(&format!("{MINIMAL}[[estimator]]\nname = \"e\"\nkind = \"paper\"\nnoise_std = -1.0\n"));
+        let m = message(&format!(
+            "{MINIMAL}[[estimator]]\nname = \"e\"\nkind = \"paper\"\nnoise_std = -1.0\n"
+        ));
         assert!(m.contains("`estimator[0].noise_std` = -1"), "{m}");
         let m = message(&format!(
             "{MINIMAL}[[estimator]]\nname = \"e\"\nkind = \"paper\"\nsettings = {{ sample_time = 0.01 }}\n"

@@ -50,7 +50,10 @@ fn a_discarded_step_ends_the_run_with_the_data_kept() {
     assert!(message.contains("is not finite"), "{message}");
     let t_fail = s["time_s"].as_f64().unwrap();
     assert!(t_fail > 0.4 && t_fail < 5.0, "{t_fail}");
-    assert!(stdout.contains("FAILED: instance `rotor`: fmi2DoStep at t = "), "{stdout}");
+    assert!(
+        stdout.contains("FAILED: instance `rotor`: fmi2DoStep at t = "),
+        "{stdout}"
+    );
     // Every step before the failed one is in the CSV, the last at t_fail.
     let csv = Csv::read(&out.join("results.csv")).unwrap();
     let done = s["steps_done"].as_u64().unwrap();
@@ -59,7 +62,11 @@ fn a_discarded_step_ends_the_run_with_the_data_kept() {
     assert_eq!(*t.last().unwrap(), t_fail);
     assert!((t_fail - done as f64 * 1e-3).abs() < 1e-12);
     assert!(csv.column("rotor.d5").unwrap().iter().all(|v| v.is_finite()));
-    assert_eq!(s["whirl"], serde_json::Value::Null, "no verdict on a run that did not reach the last second");
+    assert_eq!(
+        s["whirl"],
+        serde_json::Value::Null,
+        "no verdict on a run that did not reach the last second"
+    );
     assert!(out.join("d5.png").exists(), "plots of the steps done");
 }
 
@@ -130,7 +137,10 @@ fn ctrl_c_leaves_a_flushed_csv_and_an_interrupted_summary() {
         "{\"earlier\": true}",
         "the earlier summary stays until the run ends"
     );
-    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
     assert!(kill.success());
     let o = child.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(130), "{}", String::from_utf8_lossy(&o.stdout));
@@ -141,6 +151,9 @@ fn ctrl_c_leaves_a_flushed_csv_and_an_interrupted_summary() {
     assert!(done > 0 && done < 5000, "{done}");
     let csv = Csv::read(&out.join("results.csv")).unwrap();
     assert_eq!(csv.rows.len() as u64, done + 1);
-    assert_eq!(*csv.column("time").unwrap().last().unwrap(), s["time_s"].as_f64().unwrap());
+    assert_eq!(
+        *csv.column("time").unwrap().last().unwrap(),
+        s["time_s"].as_f64().unwrap()
+    );
     assert!(!partial.exists());
 }

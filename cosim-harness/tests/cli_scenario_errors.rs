@@ -47,8 +47,15 @@ impl Case {
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         files.sort();
-        assert_eq!(files, ["results.csv", "summary.json"], "files added to the output folder");
-        (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stderr).into_owned())
+        assert_eq!(
+            files,
+            ["results.csv", "summary.json"],
+            "files added to the output folder"
+        );
+        (
+            o.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
     }
 
     /// Writes a scenario file with one rotor instance plus `extra`.
@@ -112,10 +119,21 @@ fn unknown_variable_names() {
         ),
     );
     let (code, err) = c.run(&s);
-    assert_error(code, &err, &["`connection[0].from`: instance `rotor` has no variable `y55`; did you mean `y5`?"]);
-    let s = c.scenario("c", &rotor_scenario("RotorContact.fmu", "[record]\nvariables = [\"stator.y5\"]\n"));
+    assert_error(
+        code,
+        &err,
+        &["`connection[0].from`: instance `rotor` has no variable `y55`; did you mean `y5`?"],
+    );
+    let s = c.scenario(
+        "c",
+        &rotor_scenario("RotorContact.fmu", "[record]\nvariables = [\"stator.y5\"]\n"),
+    );
     let (code, err) = c.run(&s);
-    assert_error(code, &err, &["`record.variables[0]`: no FMU instance or estimator named `stator` (defined: rotor)"]);
+    assert_error(
+        code,
+        &err,
+        &["`record.variables[0]`: no FMU instance or estimator named `stator` (defined: rotor)"],
+    );
 }
 
 #[test]
@@ -137,10 +155,17 @@ fn connections_between_different_types_or_wrong_causalities() {
     );
     let s = c.scenario(
         "causality",
-        &rotor_scenario("RotorContact.fmu", &format!("{two}[[connection]]\nfrom = \"rotor.y5\"\nto = \"r2.y5\"\n")),
+        &rotor_scenario(
+            "RotorContact.fmu",
+            &format!("{two}[[connection]]\nfrom = \"rotor.y5\"\nto = \"r2.y5\"\n"),
+        ),
     );
     let (code, err) = c.run(&s);
-    assert_error(code, &err, &["`r2.y5` has causality output, a connection ends at an input"]);
+    assert_error(
+        code,
+        &err,
+        &["`r2.y5` has causality output, a connection ends at an input"],
+    );
 }
 
 #[test]
@@ -162,26 +187,49 @@ fn missing_file_not_a_zip_and_zip_without_model_description() {
     );
 
     let (code, err) = c.run("paper-sideways");
-    assert_error(code, &err, &["`paper-sideways` is neither a built-in scenario (paper-forward, paper-backward, pd-controller)"]);
+    assert_error(
+        code,
+        &err,
+        &["`paper-sideways` is neither a built-in scenario (paper-forward, paper-backward, pd-controller)"],
+    );
 }
 
 #[test]
 fn model_descriptions_that_fail_to_parse() {
     let c = Case::new();
-    write_zip(&c.dir.join("broken.fmu"), &[("modelDescription.xml", b"<fmiModelDescription fmiVersion=\"2.0\"\n<oops/>")]);
+    write_zip(
+        &c.dir.join("broken.fmu"),
+        &[(
+            "modelDescription.xml",
+            b"<fmiModelDescription fmiVersion=\"2.0\"\n<oops/>",
+        )],
+    );
     let (code, err) = c.run(&c.scenario("broken", &rotor_scenario("broken.fmu", "")));
-    assert_error(code, &err, &["the modelDescription.xml of ", "broken.fmu does not parse: not well-formed XML"]);
+    assert_error(
+        code,
+        &err,
+        &[
+            "the modelDescription.xml of ",
+            "broken.fmu does not parse: not well-formed XML",
+        ],
+    );
 
     // Well-formed but not an FMI 2.0 description: a ScalarVariable without
     // valueReference.
     let mut entries = rotor_entries(&c.rotor);
     let md = entries.iter_mut().find(|(n, _)| n == "modelDescription.xml").unwrap();
-    let text = String::from_utf8(md.1.clone()).unwrap().replacen("valueReference=\"0\"", "", 1);
+    let text = String::from_utf8(md.1.clone())
+        .unwrap()
+        .replacen("valueReference=\"0\"", "", 1);
     md.1 = text.into_bytes();
     let refs: Vec<(&str, &[u8])> = entries.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
     write_zip(&c.dir.join("novr.fmu"), &refs);
     let (code, err) = c.run(&c.scenario("novr", &rotor_scenario("novr.fmu", "")));
-    assert_error(code, &err, &["does not parse: ScalarVariable 1 (`time`): <ScalarVariable> has no `valueReference` attribute"]);
+    assert_error(
+        code,
+        &err,
+        &["does not parse: ScalarVariable 1 (`time`): <ScalarVariable> has no `valueReference` attribute"],
+    );
 }
 
 #[test]
@@ -192,14 +240,19 @@ fn guid_mismatch() {
     let text = String::from_utf8(md.1.clone()).unwrap();
     let guid = fmu_export::guid();
     assert!(text.contains(guid));
-    md.1 = text.replace(guid, "{00000000-0000-0000-0000-000000000000}").into_bytes();
+    md.1 = text
+        .replace(guid, "{00000000-0000-0000-0000-000000000000}")
+        .into_bytes();
     let refs: Vec<(&str, &[u8])> = entries.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
     write_zip(&c.dir.join("guid.fmu"), &refs);
     let (code, err) = c.run(&c.scenario("guid", &rotor_scenario("guid.fmu", "")));
     assert_error(
         code,
         &err,
-        &["instantiating `rotor` from ", "guid.fmu failed: fmi2Instantiate returned NULL; the FMU logged: fmi2Instantiate: GUID {00000000-0000-0000-0000-000000000000} does not match"],
+        &[
+            "instantiating `rotor` from ",
+            "guid.fmu failed: fmi2Instantiate returned NULL; the FMU logged: fmi2Instantiate: GUID {00000000-0000-0000-0000-000000000000} does not match",
+        ],
     );
 }
 
@@ -209,7 +262,12 @@ fn no_linux64_binary() {
     let entries = rotor_entries(&c.rotor);
     let moved: Vec<(String, Vec<u8>)> = entries
         .into_iter()
-        .map(|(n, b)| (n.replace("binaries/linux64/RotorContact.so", "binaries/win64/RotorContact.dll"), b))
+        .map(|(n, b)| {
+            (
+                n.replace("binaries/linux64/RotorContact.so", "binaries/win64/RotorContact.dll"),
+                b,
+            )
+        })
         .collect();
     let refs: Vec<(&str, &[u8])> = moved.iter().map(|(n, b)| (n.as_str(), b.as_slice())).collect();
     write_zip(&c.dir.join("win.fmu"), &refs);
@@ -217,7 +275,9 @@ fn no_linux64_binary() {
     assert_error(
         code,
         &err,
-        &["win.fmu has no linux64 binary: expected binaries/linux64/RotorContact.so, the archive's binaries are: binaries/win64/RotorContact.dll"],
+        &[
+            "win.fmu has no linux64 binary: expected binaries/linux64/RotorContact.so, the archive's binaries are: binaries/win64/RotorContact.dll",
+        ],
     );
 }
 
@@ -225,14 +285,14 @@ fn no_linux64_binary() {
 fn nan_zero_and_negative_steps() {
     let c = Case::new();
     for (step, shown) in [("nan", "NaN"), ("-1e-3", "-0.001"), ("0.0", "0"), ("-inf", "-inf")] {
-        let text = format!(
-            "[experiment]\nstep = {step}\n[[fmu]]\nname = \"rotor\"\nfile = \"RotorContact.fmu\"\n"
-        );
+        let text = format!("[experiment]\nstep = {step}\n[[fmu]]\nname = \"rotor\"\nfile = \"RotorContact.fmu\"\n");
         let (code, err) = c.run(&c.scenario("step", &text));
         assert_error(
             code,
             &err,
-            &[&format!("invalid setting `experiment.step` = {shown}: a finite number > 0 (seconds)")],
+            &[&format!(
+                "invalid setting `experiment.step` = {shown}: a finite number > 0 (seconds)"
+            )],
         );
     }
     let text = "[experiment]\nstop_time = nan\n[[fmu]]\nname = \"rotor\"\nfile = \"RotorContact.fmu\"\n";
@@ -246,11 +306,38 @@ fn nan_zero_and_negative_steps() {
 #[test]
 fn bad_values_for_fmu_variables() {
     let c = Case::new();
-    let (code, err) = c.run(&c.scenario("bool", &rotor_scenario("RotorContact.fmu", "parameters = { mu = true }\n")));
-    assert_error(code, &err, &["invalid setting `fmu[0].parameters.mu` = true: a number (the variable is Real)"]);
-    let (code, err) = c.run(&c.scenario("input", &rotor_scenario("RotorContact.fmu", "parameters = { F_ext_y = 1.0 }\n")));
-    assert_error(code, &err, &["`fmu[0].parameters.F_ext_y`", "causality parameter; `F_ext_y` has causality input"]);
+    let (code, err) = c.run(&c.scenario(
+        "bool",
+        &rotor_scenario("RotorContact.fmu", "parameters = { mu = true }\n"),
+    ));
+    assert_error(
+        code,
+        &err,
+        &["invalid setting `fmu[0].parameters.mu` = true: a number (the variable is Real)"],
+    );
+    let (code, err) = c.run(&c.scenario(
+        "input",
+        &rotor_scenario("RotorContact.fmu", "parameters = { F_ext_y = 1.0 }\n"),
+    ));
+    assert_error(
+        code,
+        &err,
+        &[
+            "`fmu[0].parameters.F_ext_y`",
+            "causality parameter; `F_ext_y` has causality input",
+        ],
+    );
     // A value the FMU itself refuses at initialisation: its message is quoted.
-    let (code, err) = c.run(&c.scenario("r0", &rotor_scenario("RotorContact.fmu", "parameters = { r0 = -1.0 }\n")));
-    assert_error(code, &err, &["instance `rotor`: fmi2ExitInitializationMode returned fmi2Error (the FMU logged: ", "r0"]);
+    let (code, err) = c.run(&c.scenario(
+        "r0",
+        &rotor_scenario("RotorContact.fmu", "parameters = { r0 = -1.0 }\n"),
+    ));
+    assert_error(
+        code,
+        &err,
+        &[
+            "instance `rotor`: fmi2ExitInitializationMode returned fmi2Error (the FMU logged: ",
+            "r0",
+        ],
+    );
 }

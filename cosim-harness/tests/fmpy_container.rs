@@ -21,7 +21,12 @@ fn container_fmus_through_the_harness_equal_fmpy() -> anyhow::Result<()> {
     let single = tmp.path().join("RotorContainer.fmu");
     fmpy(&["container-rotor", rotor.to_str().unwrap(), single.to_str().unwrap()])?;
     let coupled = tmp.path().join("RotorWithPD.fmu");
-    fmpy(&["container-coupled", rotor.to_str().unwrap(), ctrl.to_str().unwrap(), coupled.to_str().unwrap()])?;
+    fmpy(&[
+        "container-coupled",
+        rotor.to_str().unwrap(),
+        ctrl.to_str().unwrap(),
+        coupled.to_str().unwrap(),
+    ])?;
 
     let info = cosim_harness::Fmu::load(&single)?;
     assert_eq!(info.description().model.co_simulation.model_identifier, "container_fmu");
@@ -38,10 +43,19 @@ fn container_fmus_through_the_harness_equal_fmpy() -> anyhow::Result<()> {
         assert_eq!(summary.steps_done, 1500);
         assert_eq!(summary.analysed_rotor, None, "a container is not RotorContact");
         let reference = tmp.path().join(format!("{name}_fmpy.csv"));
-        fmpy(&["simulate", tmp.path().join(file).to_str().unwrap(), reference.to_str().unwrap(), "1.5", "1e-3"])?;
+        fmpy(&[
+            "simulate",
+            tmp.path().join(file).to_str().unwrap(),
+            reference.to_str().unwrap(),
+            "1.5",
+            "1e-3",
+        ])?;
         let reference = Csv::read(&reference)?;
         let (n, worst) = assert_agree(&ours, "c.", &reference, TOL)?;
-        eprintln!("{name} container: {n} columns × {} rows, largest relative difference {worst:e}", ours.rows.len());
+        eprintln!(
+            "{name} container: {n} columns × {} rows, largest relative difference {worst:e}",
+            ours.rows.len()
+        );
         if name == "single" {
             // The container only forwards: it equals the bare rotor FMU.
             let mut as_rotor = ours.clone();

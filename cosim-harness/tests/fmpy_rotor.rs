@@ -34,9 +34,17 @@ fn rotor_fmu_through_the_harness_equals_fmpy_simulate_fmu() -> anyhow::Result<()
             "k_s=1.0",
         ])?;
         let reference = Csv::read(&reference)?;
-        assert_eq!(reference.header.len(), 17, "time and the 16 outputs: {:?}", reference.header);
+        assert_eq!(
+            reference.header.len(),
+            17,
+            "time and the 16 outputs: {:?}",
+            reference.header
+        );
         let (n, worst) = assert_agree(&ours, "rotor.", &reference, TOL)?;
-        eprintln!("{name}: {n} columns × {} rows, largest relative difference {worst:e}", ours.rows.len());
+        eprintln!(
+            "{name}: {n} columns × {} rows, largest relative difference {worst:e}",
+            ours.rows.len()
+        );
         // The comparison covers the rub: contact happened in this window.
         let contact = ours.column("rotor.contact")?;
         let n = contact.iter().filter(|&&c| c == 1.0).count();

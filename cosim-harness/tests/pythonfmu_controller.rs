@@ -49,9 +49,20 @@ fn pd_controller_on_the_rotor_equals_fmpy_container_fmu() -> anyhow::Result<()> 
     assert_eq!(summary.steps_done, 2000);
 
     let container = tmp.path().join("RotorWithPD.fmu");
-    fmpy(&["container-coupled", rotor.to_str().unwrap(), ctrl.to_str().unwrap(), container.to_str().unwrap()])?;
+    fmpy(&[
+        "container-coupled",
+        rotor.to_str().unwrap(),
+        ctrl.to_str().unwrap(),
+        container.to_str().unwrap(),
+    ])?;
     let reference = tmp.path().join("coupled_fmpy.csv");
-    fmpy(&["simulate", container.to_str().unwrap(), reference.to_str().unwrap(), "2.0", "1e-3"])?;
+    fmpy(&[
+        "simulate",
+        container.to_str().unwrap(),
+        reference.to_str().unwrap(),
+        "2.0",
+        "1e-3",
+    ])?;
     let reference = Csv::read(&reference)?;
     // The controller's outputs are `controller.F_*` here, the rotor's `rotor.*`.
     let mut renamed = ours.clone();
@@ -61,21 +72,35 @@ fn pd_controller_on_the_rotor_equals_fmpy_container_fmu() -> anyhow::Result<()> 
         }
     }
     let (n, worst) = assert_agree(&renamed, "rotor.", &reference, TOL)?;
-    eprintln!("coupled: {n} columns × {} rows, largest relative difference {worst:e}", ours.rows.len());
+    eprintln!(
+        "coupled: {n} columns × {} rows, largest relative difference {worst:e}",
+        ours.rows.len()
+    );
 
     // The coupling acts: the controller's force is the PD law on the rotor
     // state of the previous sample (Jacobi), and it keeps node 5 off the
     // stator, which the uncontrolled rotor hits at 0.66 s.
     let (kp, kd) = (2.0e7, 2.0e5);
-    let (y5, vy5, fy) = (ours.column("rotor.y5")?, ours.column("rotor.vy5")?, ours.column("controller.F_y")?);
+    let (y5, vy5, fy) = (
+        ours.column("rotor.y5")?,
+        ours.column("rotor.vy5")?,
+        ours.column("controller.F_y")?,
+    );
     let fext = ours.column("rotor.F_ext_y");
     assert!(fext.is_err(), "F_ext_y is an input, not recorded by default");
     for k in 1..ours.rows.len() {
         let want = -(kp * y5[k - 1] + kd * vy5[k - 1]);
-        assert!((fy[k] - want).abs() <= 1e-12 * want.abs().max(1.0), "row {k}: F_y {} against {want}", fy[k]);
+        assert!(
+            (fy[k] - want).abs() <= 1e-12 * want.abs().max(1.0),
+            "row {k}: F_y {} against {want}",
+            fy[k]
+        );
     }
     assert!(fy.iter().any(|f| f.abs() > 1e3), "the controller never pushed");
-    assert_eq!(summary.first_contact_s, None, "the PD controller should keep the rotor off the stator");
+    assert_eq!(
+        summary.first_contact_s, None,
+        "the PD controller should keep the rotor off the stator"
+    );
     let max_d5 = summary.max_d5_m.unwrap();
     assert!(max_d5 < 0.8 * 1.55e-3, "max d5 = {max_d5}");
     Ok(())

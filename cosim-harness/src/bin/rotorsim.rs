@@ -164,7 +164,12 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
                 .context("no libfmu_export.so next to rotorsim: build with `cargo build --release -p cosim-harness`")?;
             let written = fmu_export::write_fmu(&lib, &out)?;
             println!("{}", written.display());
-            eprintln!("rotorsim: packed {} (GUID {}) from {}", written.display(), fmu_export::guid(), lib.display());
+            eprintln!(
+                "rotorsim: packed {} (GUID {}) from {}",
+                written.display(),
+                fmu_export::guid(),
+                lib.display()
+            );
             Ok(0)
         }
         Command::Info { fmu, python } => {
@@ -175,7 +180,10 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
         }
         Command::Show { scenario } => {
             let Some((_, text)) = builtin::SCENARIOS.iter().find(|(n, _)| *n == scenario) else {
-                bail!("no built-in scenario `{scenario}` (built-ins: {})", builtin::scenario_names());
+                bail!(
+                    "no built-in scenario `{scenario}` (built-ins: {})",
+                    builtin::scenario_names()
+                );
             };
             print!("{text}");
             Ok(0)
@@ -183,7 +191,13 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
     }
 }
 
-fn run_scenario(name: &str, out: &Path, rotor_fmu: Option<PathBuf>, no_plots: bool, quiet: bool) -> anyhow::Result<i32> {
+fn run_scenario(
+    name: &str,
+    out: &Path,
+    rotor_fmu: Option<PathBuf>,
+    no_plots: bool,
+    quiet: bool,
+) -> anyhow::Result<i32> {
     // Everything that can fail on a bad scenario happens before the output
     // folder is touched.
     let scenario = builtin::scenario(name)?;
@@ -205,14 +219,16 @@ fn run_scenario(name: &str, out: &Path, rotor_fmu: Option<PathBuf>, no_plots: bo
     } else {
         let b = indicatif::ProgressBar::new(0);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} steps (eta {eta})")
-                .expect("a valid template"),
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} steps (eta {eta})",
+            )
+            .expect("a valid template"),
         );
         b.set_prefix(name.to_owned());
         b
     };
     let mut progress = |done: u64, total: u64| {
-        if done % 50 == 0 || done == total {
+        if done.is_multiple_of(50) || done == total {
             bar.set_length(total);
             bar.set_position(done);
         }
@@ -259,7 +275,10 @@ fn estimate(
         let overrides: toml::Table = toml::from_str(&text).with_context(|| format!("settings {}", p.display()))?;
         for (k, v) in overrides {
             if !table.contains_key(&k) {
-                bail!("settings {}: unknown field `{k}` of ekf::EstimatorSettings", p.display());
+                bail!(
+                    "settings {}: unknown field `{k}` of ekf::EstimatorSettings",
+                    p.display()
+                );
             }
             table.insert(k, v);
         }
@@ -268,8 +287,7 @@ fn estimate(
             .with_context(|| format!("settings {}", p.display()))?;
     }
     let mut est = ekf::ContactForceEstimator::new(&rotor, s, ekf::StructuredFaer::default())?;
-    let text =
-        std::fs::read_to_string(measurements).with_context(|| format!("reading {}", measurements.display()))?;
+    let text = std::fs::read_to_string(measurements).with_context(|| format!("reading {}", measurements.display()))?;
     let records = ekf::parse_measurements(&text, est.channels()).map_err(|e| match e {
         ekf::EkfError::Csv { line, reason } => cosim_harness::HarnessError::BadCsv {
             path: measurements.to_owned(),
@@ -317,7 +335,10 @@ fn info(path: &Path) -> anyhow::Result<()> {
     let m = &d.model;
     let cs = &m.co_simulation;
     println!("{}", path.display());
-    println!("  model       {} (FMI {}, Co-Simulation, modelIdentifier {})", m.model_name, d.fmi_version, cs.model_identifier);
+    println!(
+        "  model       {} (FMI {}, Co-Simulation, modelIdentifier {})",
+        m.model_name, d.fmi_version, cs.model_identifier
+    );
     println!("  GUID        {}", m.guid);
     for (k, v) in [
         ("description", &m.description),
@@ -334,19 +355,31 @@ fn info(path: &Path) -> anyhow::Result<()> {
     }
     println!("  capabilities:");
     for (k, v) in [
-        ("canHandleVariableCommunicationStepSize", cs.can_handle_variable_communication_step_size),
+        (
+            "canHandleVariableCommunicationStepSize",
+            cs.can_handle_variable_communication_step_size,
+        ),
         ("canGetAndSetFMUstate", cs.can_get_and_set_fmu_state),
         ("canSerializeFMUstate", cs.can_serialize_fmu_state),
-        ("canNotUseMemoryManagementFunctions", cs.can_not_use_memory_management_functions),
+        (
+            "canNotUseMemoryManagementFunctions",
+            cs.can_not_use_memory_management_functions,
+        ),
         ("canInterpolateInputs", cs.can_interpolate_inputs),
         ("canRunAsynchronuously", cs.can_run_asynchronuously),
-        ("canBeInstantiatedOnlyOncePerProcess", cs.can_be_instantiated_only_once_per_process),
+        (
+            "canBeInstantiatedOnlyOncePerProcess",
+            cs.can_be_instantiated_only_once_per_process,
+        ),
         ("needsExecutionTool", cs.needs_execution_tool),
         ("providesDirectionalDerivative", cs.provides_directional_derivative),
     ] {
         println!("    {k:<40} {v}");
     }
-    println!("    {:<40} {}", "maxOutputDerivativeOrder", cs.max_output_derivative_order);
+    println!(
+        "    {:<40} {}",
+        "maxOutputDerivativeOrder", cs.max_output_derivative_order
+    );
     match &m.default_experiment {
         Some(e) => {
             let f = |x: Option<f64>| x.map_or("-".to_owned(), |v| v.to_string());
@@ -367,9 +400,15 @@ fn info(path: &Path) -> anyhow::Result<()> {
     );
     for v in &m.variables {
         let (ty, unit, start) = match &v.ty {
-            VariableType::Real { start, unit, .. } => ("Real", unit.clone().unwrap_or_default(), start.map(|s| s.to_string())),
+            VariableType::Real { start, unit, .. } => {
+                ("Real", unit.clone().unwrap_or_default(), start.map(|s| s.to_string()))
+            }
             VariableType::Integer { start, .. } => {
-                let t = if d.enumerations.contains(&v.value_reference) { "Enum" } else { "Integer" };
+                let t = if d.enumerations.contains(&v.value_reference) {
+                    "Enum"
+                } else {
+                    "Integer"
+                };
                 (t, String::new(), start.map(|s| s.to_string()))
             }
             VariableType::Boolean { start } => ("Boolean", String::new(), start.map(|s| s.to_string())),

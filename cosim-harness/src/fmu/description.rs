@@ -49,9 +49,7 @@ pub fn read(xml: &str) -> Result<Description, String> {
     }
     let fmi_version = required(root, "fmiVersion")?.to_owned();
     if !fmi_version.starts_with("2.") {
-        return Err(format!(
-            "fmiVersion is \"{fmi_version}\": only FMI 2.0 is supported"
-        ));
+        return Err(format!("fmiVersion is \"{fmi_version}\": only FMI 2.0 is supported"));
     }
     let model_name = required(root, "modelName")?.to_owned();
     let guid = required(root, "guid")?.to_owned();
@@ -339,7 +337,11 @@ const KNOWN: &[(&str, &[&str], &[&str])] = &[
     ("File", &["name"], &[]),
     ("LogCategories", &[], &["Category"]),
     ("Category", &["name", "description"], &[]),
-    ("DefaultExperiment", &["startTime", "stopTime", "tolerance", "stepSize"], &[]),
+    (
+        "DefaultExperiment",
+        &["startTime", "stopTime", "tolerance", "stepSize"],
+        &[],
+    ),
     ("UnitDefinitions", &[], &["Unit"]),
     ("Unit", &["name"], &["BaseUnit", "DisplayUnit"]),
     (
@@ -353,7 +355,14 @@ const KNOWN: &[(&str, &[&str], &[&str])] = &[
     ("ModelVariables", &[], &["ScalarVariable"]),
     (
         "ScalarVariable",
-        &["name", "valueReference", "description", "causality", "variability", "initial"],
+        &[
+            "name",
+            "valueReference",
+            "description",
+            "causality",
+            "variability",
+            "initial",
+        ],
         &TYPES,
     ),
     ("Real", &["declaredType", "start", "derivative", "reinit"], &[]),
@@ -504,11 +513,16 @@ mod tests {
         assert!(e.contains("<other>"), "{e}");
         let e = read(r#"<fmiModelDescription fmiVersion="3.0" modelName="m" guid="g"/>"#).unwrap_err();
         assert!(e.contains("only FMI 2.0"), "{e}");
-        let e = read(r#"<fmiModelDescription fmiVersion="2.0" modelName="m" guid="g"><ModelVariables/></fmiModelDescription>"#)
-            .unwrap_err();
+        let e = read(
+            r#"<fmiModelDescription fmiVersion="2.0" modelName="m" guid="g"><ModelVariables/></fmiModelDescription>"#,
+        )
+        .unwrap_err();
         assert_eq!(e, NO_COSIM);
         let bad = LEGAL.replace("valueReference=\"2\"", "valueReference=\"two\"");
         let e = read(&bad).unwrap_err();
-        assert!(e.contains("ScalarVariable 2 (`n`)") && e.contains("valueReference"), "{e}");
+        assert!(
+            e.contains("ScalarVariable 2 (`n`)") && e.contains("valueReference"),
+            "{e}"
+        );
     }
 }

@@ -96,8 +96,18 @@ mod tests {
     #[test]
     fn messages_are_kept_per_instance_and_in_order() {
         let m = mark();
-        record("unit-a".into(), Some(Status::fmi2Error), "logStatusError".into(), "first".into());
-        record("unit-b".into(), Some(Status::fmi2OK), String::new(), "other instance".into());
+        record(
+            "unit-a".into(),
+            Some(Status::fmi2Error),
+            "logStatusError".into(),
+            "first".into(),
+        );
+        record(
+            "unit-b".into(),
+            Some(Status::fmi2OK),
+            String::new(),
+            "other instance".into(),
+        );
         record("unit-a".into(), None, String::new(), "second".into());
         let got: Vec<_> = messages_since("unit-a", m).into_iter().map(|m| m.message).collect();
         assert_eq!(got, ["first", "second"]);

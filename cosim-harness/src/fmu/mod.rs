@@ -66,7 +66,10 @@ impl Fmu {
         })?;
         let names: Vec<String> = zip
             .file_names()
-            .map(|n| n.map(|n| n.into_owned()).unwrap_or_else(|e| format!("<unreadable name: {e}>")))
+            .map(|n| {
+                n.map(|n| n.into_owned())
+                    .unwrap_or_else(|e| format!("<unreadable name: {e}>"))
+            })
             .collect();
         if !names.iter().any(|n| n == "modelDescription.xml") {
             return Err(HarnessError::NoModelDescription {
@@ -167,7 +170,12 @@ impl Fmu {
             .model
             .variables
             .iter()
-            .map(|v| (edit_distance(&v.name.to_lowercase(), &name.to_lowercase()), v.name.as_str()))
+            .map(|v| {
+                (
+                    edit_distance(&v.name.to_lowercase(), &name.to_lowercase()),
+                    v.name.as_str(),
+                )
+            })
             .filter(|(d, _)| *d <= 3)
             .min_by_key(|(d, _)| *d)
             .map(|(_, n)| n)
@@ -176,7 +184,11 @@ impl Fmu {
     /// Instantiates the FMU for Co-Simulation as `name`.
     pub fn instantiate(&self, name: &str, logging_on: bool) -> Result<Slave, HarnessError> {
         if name.is_empty() || name.contains('\0') {
-            return Err(HarnessError::setting("name", format!("{name:?}"), "a non-empty instance name without NUL"));
+            return Err(HarnessError::setting(
+                "name",
+                format!("{name:?}"),
+                "a non-empty instance name without NUL",
+            ));
         }
         let identifier = &self.description.model.co_simulation.model_identifier;
         let binding = catch_unwind(AssertUnwindSafe(|| self.import.binding(identifier)))

@@ -50,10 +50,12 @@ pub fn needs_libpython(generation_tool: Option<&str>, unpacked: &Path) -> bool {
     if generation_tool.is_some_and(|t| t.to_ascii_lowercase().contains("pythonfmu")) {
         return true;
     }
-    shared_libraries(unpacked, 0).iter().any(|lib| match std::fs::read(lib) {
-        Ok(bytes) => bytes.windows(13).any(|w| w == b"Py_Initialize"),
-        Err(_) => false,
-    })
+    shared_libraries(unpacked, 0)
+        .iter()
+        .any(|lib| match std::fs::read(lib) {
+            Ok(bytes) => bytes.windows(13).any(|w| w == b"Py_Initialize"),
+            Err(_) => false,
+        })
 }
 
 /// The `.so` files under `dir`, at most 8 levels deep.
@@ -152,7 +154,10 @@ fn ask(python: &Path) -> Result<PathBuf, String> {
         return Err(format!("it failed: {}", String::from_utf8_lossy(&out.stderr).trim()));
     }
     let path = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     if !name.contains(".so") {
         return Err(format!(
             "its libpython is `{}`, not a shared library (a Python built without --enable-shared)",

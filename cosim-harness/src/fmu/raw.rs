@@ -109,7 +109,12 @@ fn missing(b: &Fmi2Binding) -> Vec<&'static str> {
         b.fmi2SetInteger.is_ok(),
         b.fmi2GetBoolean.is_ok(),
     ];
-    REQUIRED.iter().zip(present).filter(|(_, p)| !p).map(|(n, _)| *n).collect()
+    REQUIRED
+        .iter()
+        .zip(present)
+        .filter(|(_, p)| !p)
+        .map(|(n, _)| *n)
+        .collect()
 }
 
 /// A raw status, or the integer if it is none of FMI 2.0's six.
@@ -132,7 +137,9 @@ impl Drop for RawInstance {
     fn drop(&mut self) {
         // SAFETY: `component` came from this binding's fmi2Instantiate and
         // is freed once; the callbacks and environment outlive the call.
-        let _ = catch_unwind(AssertUnwindSafe(|| unsafe { self.binding.fmi2FreeInstance(self.component) }));
+        let _ = catch_unwind(AssertUnwindSafe(|| unsafe {
+            self.binding.fmi2FreeInstance(self.component)
+        }));
     }
 }
 
@@ -161,7 +168,11 @@ impl RawInstance {
             componentEnvironment: &*env as *const LogEnv as *mut c_void,
         });
         let c = |s: &str, what: &str| CString::new(s).map_err(|_| format!("the {what} holds a NUL character"));
-        let (cname, cguid, curi) = (c(name, "instance name")?, c(guid, "GUID")?, c(resource_uri, "resource URI")?);
+        let (cname, cguid, curi) = (
+            c(name, "instance name")?,
+            c(guid, "GUID")?,
+            c(resource_uri, "resource URI")?,
+        );
         // SAFETY: valid NUL-terminated strings and a callbacks struct that
         // lives as long as the instance (it is freed in Drop first).
         let component = unsafe {

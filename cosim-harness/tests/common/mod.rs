@@ -58,7 +58,12 @@ impl Csv {
     pub fn read(path: &Path) -> anyhow::Result<Csv> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let mut lines = text.lines();
-        let header: Vec<String> = lines.next().context("empty CSV")?.split(',').map(str::to_owned).collect();
+        let header: Vec<String> = lines
+            .next()
+            .context("empty CSV")?
+            .split(',')
+            .map(str::to_owned)
+            .collect();
         let mut rows = Vec::new();
         for (i, l) in lines.enumerate() {
             let row: Vec<f64> = l
@@ -66,7 +71,13 @@ impl Csv {
                 .map(|f| f.parse::<f64>())
                 .collect::<Result<_, _>>()
                 .with_context(|| format!("{}:{}: {l}", path.display(), i + 2))?;
-            ensure!(row.len() == header.len(), "{}:{}: {} fields", path.display(), i + 2, row.len());
+            ensure!(
+                row.len() == header.len(),
+                "{}:{}: {} fields",
+                path.display(),
+                i + 2,
+                row.len()
+            );
             rows.push(row);
         }
         Ok(Csv { header, rows })
@@ -118,7 +129,11 @@ pub fn assert_agree(ours: &Csv, prefix: &str, reference: &Csv, tol: f64) -> anyh
     let mut worst = 0.0f64;
     let mut n = 0;
     for name in &reference.header {
-        let mine = if name == "time" { "time".to_owned() } else { format!("{prefix}{name}") };
+        let mine = if name == "time" {
+            "time".to_owned()
+        } else {
+            format!("{prefix}{name}")
+        };
         let (r, k) = max_relative(ours, &mine, reference, name)?;
         if r > tol {
             bail!(
