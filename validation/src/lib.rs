@@ -26,7 +26,10 @@ pub fn run_up_summary(
     let n = (duration / sample).round() as u64;
     for i in 1..=n {
         sim.advance_to(i as f64 * sample);
-        if !sim.is_finite() {
+        let f = sim.contact_forces().first().copied().unwrap_or_default();
+        // A displacement beyond BLOW_UP_RADIUS is a numerical blow-up of the
+        // held contact force (the literal slip form chatters), not physics.
+        if !sim.is_finite() || f.radial > BLOW_UP_RADIUS {
             return Ok(RunSummary {
                 whirl: None,
                 first_contact: sim.first_contact_time(),
@@ -35,7 +38,6 @@ pub fn run_up_summary(
                 blew_up_at: Some(sim.time()),
             });
         }
-        let f = sim.contact_forces().first().copied().unwrap_or_default();
         window.push(sim.time(), sim.whirl_angle(), f.in_contact);
         if sim.time() >= window_start {
             max_force = max_force.max(f.fy.hypot(f.fx));
@@ -50,6 +52,10 @@ pub fn run_up_summary(
         blew_up_at: None,
     })
 }
+
+/// Radial displacement (m) beyond which a run counts as blown up: 1 m is
+/// 650 times the paper's clearance and twice the shaft's diameter.
+pub const BLOW_UP_RADIUS: f64 = 1.0;
 
 /// What a run-up gives.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
