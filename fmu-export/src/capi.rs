@@ -253,7 +253,14 @@ pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
         if inst.check_state(Function::FreeInstance) == Status::fmi2OK {
             inst.free();
             drop(inst);
-            registry().remove(&handle_of(c));
+            let mut reg = registry();
+            reg.remove(&handle_of(c));
+            if reg.is_empty() {
+                // No heap memory in process-wide state once every instance
+                // is freed: a host that then unloads the library (FMPy does
+                // at every fmi2FreeInstance) would lose it.
+                reg.shrink_to_fit();
+            }
         }
     });
 }

@@ -17,7 +17,7 @@ use crate::fmi2::sys::fmi2StatusKind;
 use crate::fmi2::{Function, LogCategory, SlaveState, Status};
 use crate::simulator::{ParamError, Simulator, Value, Values};
 use crate::state_bytes;
-use crate::variables::{Var, model_description};
+use crate::variables::{Var, guid, to_scalar_variable};
 
 /// Relative tolerance within which `currentCommunicationPoint` must equal
 /// the end of the previous step: a few hundred ulps, enough for a master
@@ -59,7 +59,7 @@ pub fn check_instantiate(fmu_type: i32, guid: &str, resource_location: Option<&s
             ));
         }
     }
-    let expected = model_description().guid.as_str();
+    let expected = crate::variables::guid();
     if guid != expected {
         return Err(format!(
             "GUID {guid} does not match this FMU's {expected}: the modelDescription.xml belongs to another build"
@@ -407,9 +407,9 @@ impl<S: Simulator> Instance<S> {
 
     // ---- getters and setters ----------------------------------------------
 
-    fn lookup(vr: u32, ty: &str) -> Outcome<(Var, &'static ScalarVariable)> {
+    fn lookup(vr: u32, ty: &str) -> Outcome<(Var, ScalarVariable)> {
         let v = Var::from_vr(vr).ok_or_else(|| format!("unknown value reference {vr}"))?;
-        let sv = &model_description().variables[vr as usize];
+        let sv = to_scalar_variable(v);
         let actual = match sv.ty.base_type() {
             crate::fmi2::model_description::BaseType::Real => "Real",
             crate::fmi2::model_description::BaseType::Integer => "Integer",
@@ -796,7 +796,7 @@ impl<S: Simulator> Instance<S> {
             .get(&handle)
             .ok_or_else(|| format!("FMUstate {handle:#x} is not a state of this instance"))?;
         let payload = postcard::to_stdvec(saved).map_err(|e| format!("cannot encode the state: {e}"))?;
-        Ok(state_bytes::encode(&model_description().guid, &payload))
+        Ok(state_bytes::encode(guid(), &payload))
     }
 
     /// `fmi2SerializedFMUstateSize`.
@@ -835,7 +835,7 @@ impl<S: Simulator> Instance<S> {
                     *slot
                 ));
             }
-            let payload = state_bytes::decode(&model_description().guid, bytes).map_err(|e| e.to_string())?;
+            let payload = state_bytes::decode(guid(), bytes).map_err(|e| e.to_string())?;
             let saved: Saved<S::Snapshot> =
                 postcard::from_bytes(payload).map_err(|e| format!("the payload cannot be decoded: {e}"))?;
             saved

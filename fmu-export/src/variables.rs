@@ -481,7 +481,8 @@ fn spec_name(v: Var) -> &'static str {
     NAMES[v as usize]
 }
 
-fn to_scalar_variable(v: Var) -> ScalarVariable {
+/// The `<ScalarVariable>` of `v`, built on each call (see [`guid`]).
+pub(crate) fn to_scalar_variable(v: Var) -> ScalarVariable {
     let s = v.spec();
     let ty = match s.kind {
         Kind::Real { start, unit, min } => VariableType::Real {
@@ -533,52 +534,66 @@ fn units() -> Vec<Unit> {
 }
 
 /// The model description of `RotorContact`, with its content GUID. Built
-/// once per process; `pack-fmu` writes exactly this text.
+/// once per process; `pack-fmu` writes exactly this text. The C API does not
+/// use it (see [`guid`]).
 pub fn model_description() -> &'static ModelDescription {
     static MD: OnceLock<ModelDescription> = OnceLock::new();
-    MD.get_or_init(|| {
-        let md = ModelDescription {
-            model_name: MODEL_IDENTIFIER.to_owned(),
-            guid: String::new(),
-            description: "Finite-element rotor with stator rub and dry friction (Spiller & Soeffker 2021), \
-                          integrated with an anchored fixed internal step"
-                .to_owned(),
-            author: "rotor contact-force workspace developers".to_owned(),
-            version: env!("CARGO_PKG_VERSION").to_owned(),
-            generation_tool: format!("fmu-export {}", env!("CARGO_PKG_VERSION")),
-            co_simulation: CoSimulation {
-                model_identifier: MODEL_IDENTIFIER.to_owned(),
-                needs_execution_tool: false,
-                can_handle_variable_communication_step_size: true,
-                can_interpolate_inputs: false,
-                max_output_derivative_order: 0,
-                can_run_asynchronuously: false,
-                can_be_instantiated_only_once_per_process: false,
-                can_not_use_memory_management_functions: true,
-                can_get_and_set_fmu_state: true,
-                can_serialize_fmu_state: true,
-                provides_directional_derivative: false,
-            },
-            units: units(),
-            log_categories: LogCategory::ALL
-                .iter()
-                .map(|c| (c.name().to_owned(), c.description().to_owned()))
-                .collect(),
-            default_experiment: Some(DefaultExperiment {
-                start_time: Some(0.0),
-                stop_time: Some(5.0),
-                tolerance: None,
-                step_size: Some(1e-3),
-            }),
-            variables: Var::ALL.iter().map(|&v| to_scalar_variable(v)).collect(),
-        };
-        md.with_content_guid()
-    })
+    MD.get_or_init(build_model_description)
+}
+
+fn build_model_description() -> ModelDescription {
+    let md = ModelDescription {
+        model_name: MODEL_IDENTIFIER.to_owned(),
+        guid: String::new(),
+        description: "Finite-element rotor with stator rub and dry friction (Spiller & Soeffker 2021), \
+                      integrated with an anchored fixed internal step"
+            .to_owned(),
+        author: "rotor contact-force workspace developers".to_owned(),
+        version: env!("CARGO_PKG_VERSION").to_owned(),
+        generation_tool: format!("fmu-export {}", env!("CARGO_PKG_VERSION")),
+        co_simulation: CoSimulation {
+            model_identifier: MODEL_IDENTIFIER.to_owned(),
+            needs_execution_tool: false,
+            can_handle_variable_communication_step_size: true,
+            can_interpolate_inputs: false,
+            max_output_derivative_order: 0,
+            can_run_asynchronuously: false,
+            can_be_instantiated_only_once_per_process: false,
+            can_not_use_memory_management_functions: true,
+            can_get_and_set_fmu_state: true,
+            can_serialize_fmu_state: true,
+            provides_directional_derivative: false,
+        },
+        units: units(),
+        log_categories: LogCategory::ALL
+            .iter()
+            .map(|c| (c.name().to_owned(), c.description().to_owned()))
+            .collect(),
+        default_experiment: Some(DefaultExperiment {
+            start_time: Some(0.0),
+            stop_time: Some(5.0),
+            tolerance: None,
+            step_size: Some(1e-3),
+        }),
+        variables: Var::ALL.iter().map(|&v| to_scalar_variable(v)).collect(),
+    };
+    md.with_content_guid()
 }
 
 /// The GUID of `RotorContact`, a hash of its model description.
+///
+/// Kept in a fixed buffer rather than in a cached [`model_description`]:
+/// the process-wide state that the C API uses holds no heap memory, because
+/// a host that unloads the library loses whatever it holds (FMPy unloads it
+/// at every `fmi2FreeInstance`; the cached description was 9.6 kB lost per
+/// unload, docs/reliability.md).
 pub fn guid() -> &'static str {
-    &model_description().guid
+    static GUID: OnceLock<[u8; 38]> = OnceLock::new();
+    let bytes = GUID.get_or_init(|| {
+        let md = build_model_description();
+        md.guid.as_bytes().try_into().expect("a GUID is {8-4-4-4-12}")
+    });
+    std::str::from_utf8(bytes).expect("ASCII")
 }
 
 #[cfg(test)]
@@ -626,6 +641,7 @@ mod tests {
         let md = model_description();
         md.validate().unwrap();
         assert_eq!(md.content_guid(), md.guid);
+        assert_eq!(guid(), md.guid, "the C API's GUID is the description's");
         let xml = md.to_xml();
         assert!(!xml.contains("canHandleMultipleSetPerTimeInstant"));
         assert!(!xml.contains("<Annotations"));

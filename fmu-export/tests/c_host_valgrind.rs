@@ -9,10 +9,10 @@
 //!   use): the heap in use must be the same after 100 and after 10,000 cycles, and after 2 and
 //!   after 20 cycles with a model, so nothing accumulates, not even in the FMU's registry;
 //! - under valgrind memcheck: no invalid access, no use of uninitialised memory, and
-//!   "definitely lost: 0" and "indirectly lost: 0" (the 84 bytes "possibly lost" are the
-//!   registry's hash table, to whose middle hashbrown points);
-//! - unloading: each dlopen/dlclose of the library leaves its process-wide tables behind
-//!   (docs/reliability.md, an open finding); the test bounds that and checks it does not grow.
+//!   "definitely lost: 0" and "indirectly lost: 0", also after the library is unloaded;
+//! - unloading (FMPy unloads the library at every `fmi2FreeInstance`): under valgrind the host
+//!   ends with dlclose, and natively 20 rounds of dlopen / instantiate / free / dlclose must not
+//!   leave heap behind; before the fix each round lost 13 kB (docs/reliability.md).
 //!
 //! Needs gcc and valgrind (scripts/setup.sh installs valgrind).
 
@@ -100,11 +100,13 @@ fn the_c_host_is_clean_under_valgrind_over_10000_cycles() {
             "--errors-for-leak-kinds=definite,indirect",
             "--error-exitcode=99",
             "--num-callers=30",
+            // Stack traces into the library stay readable after dlclose.
+            "--keep-debuginfo=yes",
         ])
         .arg(&host)
         .arg(&lib)
         .arg(fmu_export::guid())
-        .args(["10000", "2"])
+        .args(["10000", "2", "dlclose"])
         .output()
         .unwrap_or_else(|e| panic!("cannot run valgrind ({e}): install it (scripts/setup.sh does)"));
     let log = text(&out);
@@ -129,7 +131,7 @@ fn the_c_host_is_clean_under_valgrind_over_10000_cycles() {
 }
 
 #[test]
-fn each_unload_of_the_library_leaves_at_most_its_static_tables() {
+fn each_unload_of_the_library_releases_all_its_heap() {
     let (lib, host) = setup("reload");
     let out = native(&host, &lib, &["0", "0", "reload=20"]);
     let text = text(&out);
@@ -141,20 +143,10 @@ fn each_unload_of_the_library_leaves_at_most_its_static_tables() {
         .map(|l| l.split(' ').nth(4).unwrap().trim_start_matches('+').parse().unwrap())
         .collect();
     assert_eq!(heap.len(), 20, "{text}");
-    let per_round: Vec<i64> = heap.windows(2).map(|w| w[1] - w[0]).collect();
-    eprintln!(
-        "heap left by each dlopen/dlclose round: first {} bytes, then {per_round:?}",
-        heap[0]
-    );
-    // The model description, the instance registry and a few std buffers:
-    // about 13 KB a round on glibc 2.36 (the first rounds differ by the
-    // loader's own tables). An instance or a model left behind would add its
-    // own size, and a growing table would make later rounds dearer.
-    let late = &per_round[4..];
-    let mean = late.iter().sum::<i64>() / late.len() as i64;
-    assert!(
-        (0..=16 * 1024).contains(&mean),
-        "{mean} bytes per load/unload: {per_round:?}"
-    );
-    assert!(late.iter().all(|&d| (d - mean).abs() <= 512), "{per_round:?}");
+    eprintln!("heap in use after each dlopen/instantiate/free/dlclose round: {heap:?}");
+    // The first two rounds grow the dynamic loader's own tables (about 6 kB on
+    // glibc 2.36); after that a round leaves nothing behind. Before the fix,
+    // the cached model description and the registry's table stayed behind at
+    // every unload: 13 kB a round (docs/reliability.md).
+    assert!(heap[2..].iter().all(|&h| h == heap[1]), "{heap:?}");
 }
