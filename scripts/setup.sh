@@ -2,7 +2,8 @@
 # Installs everything a fresh Debian 12 machine (Rust 1.95, Python 3.11) lacks
 # for building, testing and running this workspace. Idempotent: a second run
 # only checks.
-#   - Debian packages: libclang-dev (the `fmi` crate runs bindgen at build time).
+#   - Debian packages: libclang-dev (the `fmi` crate runs bindgen at build time),
+#     gcc and valgrind (the C host and the leak checks of the FMU tests).
 #   - A Python venv in .venv with the exact versions of python/requirements.txt
 #     (FMPy, filterpy, pythonfmu, numpy, scipy) for the cross-checks.
 set -euo pipefail
@@ -10,7 +11,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
 need_apt=()
-for pkg in libclang-dev; do
+for pkg in libclang-dev gcc valgrind; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need_apt+=("$pkg")
 done
 if [ ${#need_apt[@]} -gt 0 ]; then
