@@ -3,29 +3,35 @@
 
 use rotor_model::{InitialCondition, Rayleigh, Rotor, TruthIntegrator, TruthSettings, presets};
 
-#[test]
-fn free_vibration_energy_is_conserved() {
+/// The paper rotor without contact, unbalance or gravity (and, if
+/// `undamped`, without any damping), released at rest from the static sag
+/// shape of the paper rotor.
+fn released_from_sag(undamped: bool) -> (Rotor, TruthIntegrator) {
     let mut cfg = presets::paper();
-    cfg.rayleigh = Rayleigh { alpha: 0.0, beta: 0.0 };
-    for b in &mut cfg.bearings {
-        b.damping = 0.0;
+    if undamped {
+        cfg.rayleigh = Rayleigh { alpha: 0.0, beta: 0.0 };
+        for b in &mut cfg.bearings {
+            b.damping = 0.0;
+        }
     }
     cfg.contacts.clear();
     cfg.unbalance.clear();
     cfg.gravity = None;
     let r = Rotor::new(cfg).unwrap();
-    // start from the static sag shape of the paper rotor, released at rest
     let sag = Rotor::new(presets::paper()).unwrap().static_deflection().unwrap();
     let mut eta = vec![0.0; r.n_states()];
     eta[..sag.len()].copy_from_slice(sag.as_slice());
-    let mut sim = TruthIntegrator::new(
-        &r,
-        TruthSettings {
-            initial: InitialCondition::State(eta),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let settings = TruthSettings {
+        initial: InitialCondition::State(eta),
+        ..Default::default()
+    };
+    let sim = TruthIntegrator::new(&r, settings).unwrap();
+    (r, sim)
+}
+
+#[test]
+fn free_vibration_energy_is_conserved() {
+    let (r, mut sim) = released_from_sag(true);
     let e0 = r.mechanical_energy(&sim.state());
     let mut worst: f64 = 0.0;
     for i in 1..=100 {
@@ -41,22 +47,7 @@ fn free_vibration_energy_is_conserved() {
 /// With damping, energy only decreases.
 #[test]
 fn damped_free_vibration_loses_energy() {
-    let mut cfg = presets::paper();
-    cfg.contacts.clear();
-    cfg.unbalance.clear();
-    cfg.gravity = None;
-    let r = Rotor::new(cfg).unwrap();
-    let sag = Rotor::new(presets::paper()).unwrap().static_deflection().unwrap();
-    let mut eta = vec![0.0; r.n_states()];
-    eta[..sag.len()].copy_from_slice(sag.as_slice());
-    let mut sim = TruthIntegrator::new(
-        &r,
-        TruthSettings {
-            initial: InitialCondition::State(eta),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let (r, mut sim) = released_from_sag(false);
     let mut last = r.mechanical_energy(&sim.state());
     for i in 1..=50 {
         sim.advance_to(i as f64 * 0.002);
