@@ -110,20 +110,7 @@ impl ParameterProjection {
     /// bounded twice.
     pub fn new(n: usize, bounds: Vec<StateBound>, correction: CovarianceCorrection) -> Result<Self, EkfError> {
         for (k, b) in bounds.iter().enumerate() {
-            if b.index >= n {
-                return Err(EkfError::IndexOutOfRange {
-                    what: "bounded state",
-                    index: b.index,
-                    dim: n,
-                });
-            }
-            if b.lower.is_nan() || b.upper.is_nan() || b.lower > b.upper {
-                return Err(EkfError::BadSetting {
-                    name: format!("bounds of state {}", b.index),
-                    value: format!("[{}, {}]", b.lower, b.upper),
-                    reason: "lower <= upper, neither NaN",
-                });
-            }
+            b.check(n)?;
             if bounds[..k].iter().any(|o| o.index == b.index) {
                 return Err(EkfError::BadSetting {
                     name: format!("bounds of state {}", b.index),

@@ -124,6 +124,29 @@ pub struct StateBound {
     pub upper: f64,
 }
 
+impl StateBound {
+    /// Checks the bound against a state of dimension `n`:
+    /// [`EkfError::IndexOutOfRange`] for an index `>= n`,
+    /// [`EkfError::BadSetting`] for a NaN bound or `lower > upper`.
+    pub(crate) fn check(&self, n: usize) -> Result<(), EkfError> {
+        if self.index >= n {
+            return Err(EkfError::IndexOutOfRange {
+                what: "bounded state",
+                index: self.index,
+                dim: n,
+            });
+        }
+        if self.lower.is_nan() || self.upper.is_nan() || self.lower > self.upper {
+            return Err(EkfError::BadSetting {
+                name: format!("bounds of state {}", self.index),
+                value: format!("[{}, {}]", self.lower, self.upper),
+                reason: "lower <= upper, neither NaN",
+            });
+        }
+        Ok(())
+    }
+}
+
 /// Extended Kalman filter with the Joseph-form update (eqs. 36–41), over a
 /// process model `P`, a measurement model `M` and a covariance back end `B`.
 #[derive(Debug)]
@@ -484,20 +507,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
     pub fn set_bounds(&mut self, bounds: Vec<StateBound>) -> Result<(), EkfError> {
         let n = self.x.len();
         for b in &bounds {
-            if b.index >= n {
-                return Err(EkfError::IndexOutOfRange {
-                    what: "bounded state",
-                    index: b.index,
-                    dim: n,
-                });
-            }
-            if b.lower.is_nan() || b.upper.is_nan() || b.lower > b.upper {
-                return Err(EkfError::BadSetting {
-                    name: format!("bounds of state {}", b.index),
-                    value: format!("[{}, {}]", b.lower, b.upper),
-                    reason: "lower <= upper, neither NaN",
-                });
-            }
+            b.check(n)?;
         }
         for b in &bounds {
             self.x[b.index] = self.x[b.index].clamp(b.lower, b.upper);
