@@ -16,24 +16,14 @@
 //!
 //! Needs gcc and valgrind (scripts/setup.sh installs valgrind).
 
+mod packed;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// The packed library and the compiled host, in a directory of their own.
 fn setup(name: &str) -> (PathBuf, PathBuf) {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("c_host_{name}"));
-    std::fs::create_dir_all(&dir).unwrap();
-    let fmu = dir.join("RotorContact.fmu");
-    let out = Command::new(env!("CARGO_BIN_EXE_pack-fmu"))
-        .arg("--out")
-        .arg(&fmu)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "pack-fmu: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (dir, fmu) = packed::pack_fmu(&format!("c_host_{name}"));
     let mut zip = zip::ZipArchive::new(std::fs::File::open(&fmu).unwrap()).unwrap();
     let mut so = zip.by_name("binaries/linux64/RotorContact.so").unwrap();
     let lib = dir.join("RotorContact.so");

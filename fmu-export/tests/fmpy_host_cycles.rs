@@ -9,6 +9,8 @@
 //!   `cargo test -p fmu-export --release --test fmpy_host_cycles -- --ignored`): no error and
 //!   no leak with a frame in RotorContact.so (CPython's and numpy's own records are left out).
 
+mod packed;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -31,19 +33,7 @@ fn script() -> PathBuf {
 }
 
 fn packed(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fmpy_host_{name}"));
-    std::fs::create_dir_all(&dir).unwrap();
-    let fmu = dir.join("RotorContact.fmu");
-    let out = Command::new(env!("CARGO_BIN_EXE_pack-fmu"))
-        .arg("--out")
-        .arg(&fmu)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "pack-fmu: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (_, fmu) = packed::pack_fmu(&format!("fmpy_host_{name}"));
     fmu
 }
 
