@@ -6,6 +6,7 @@ pub mod contact;
 mod discretize;
 mod error;
 pub mod fe;
+mod kernel;
 mod linear;
 pub mod modal;
 mod model;

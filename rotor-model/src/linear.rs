@@ -15,6 +15,12 @@
 //! half the work of the full product ([`LinearMethod::Full`], the naive
 //! baseline). Both are exact; they differ only by rounding.
 //!
+//! The blocked stepper fuses each block's [Φ_b | Γ₀,b | Γ_hi,b] into one
+//! padded column-major matrix and runs one vectorised product per block
+//! (`kernel.rs`), bit for bit the same sums as the chain of nalgebra `gemv`
+//! calls it replaced (kept for [`LinearMethod::Full`] and as the test's
+//! reference).
+//!
 //! A modal (eigenvector) form would make the step O(n), but for the paper's
 //! rotor the real eigenvector basis of A has a condition number of about
 //! 2.6e7 (4.4e6 after balancing), so it reproduces Φ only to 6e-9; it is not
@@ -28,6 +34,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::ModelError;
+use crate::kernel::PaddedMatrix;
 
 /// How the integrator stores the linear part.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -38,6 +45,11 @@ pub enum LinearMethod {
     Blocked,
     /// One full n×n product per step (the naive baseline).
     Full,
+    /// Plane by plane as [`LinearMethod::Blocked`], with the products as a
+    /// chain of nalgebra `gemv` calls (the implementation before the fused
+    /// kernel; the same numbers bit for bit, kept as the reference of the
+    /// tests and the before/after of `docs/performance.md`).
+    BlockedGemv,
 }
 
 /// Exact linear stepper on internal coordinates ordered block by block.
@@ -48,6 +60,19 @@ pub(crate) struct Linear {
     perm: Vec<usize>,
     /// Physical index → internal position.
     pos: Vec<usize>,
+    /// Instruction set of the fused products, detected once.
+    arch: pulp::Arch,
+    /// Use the fused products (blocked) or the `gemv` chain (full, and the
+    /// tests' reference).
+    fused: bool,
+}
+
+/// Work space of [`Linear::step`].
+#[derive(Debug, Clone)]
+pub(crate) struct LinearScratch {
+    next: DVector<f64>,
+    w: Vec<f64>,
+    y: Vec<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -58,6 +83,12 @@ struct Block {
     gamma0: DMatrix<f64>,
     /// [Γ₁ Γ₂ Γ₃] rows of the block, unbalance columns only.
     gamma_hi: DMatrix<f64>,
+    /// [Φ_b | Γ₀,b[:, u0_cols] | Γ_hi,b[:, hi_cols]], padded.
+    fused: PaddedMatrix,
+    /// Columns of Γ₀ that are not zero on the block, in order.
+    u0_cols: Vec<usize>,
+    /// Columns of Γ_hi that are not zero on the block, in order.
+    hi_cols: Vec<usize>,
 }
 
 impl Linear {
@@ -86,18 +117,33 @@ impl Linear {
             }
         }
         let groups = match method {
-            LinearMethod::Blocked => coupled_blocks(a),
+            LinearMethod::Blocked | LinearMethod::BlockedGemv => coupled_blocks(a),
             LinearMethod::Full => vec![(0..n).collect()],
         };
         let mut perm = Vec::with_capacity(n);
         let mut blocks = Vec::new();
         for idx in groups {
             let rows = |g: &DMatrix<f64>| DMatrix::from_fn(idx.len(), g.ncols(), |i, j| g[(idx[i], j)]);
+            let phi_b = DMatrix::from_fn(idx.len(), idx.len(), |i, j| phi[(idx[i], idx[j])]);
+            let gamma0 = rows(&gammas[0]);
+            let gamma_hi = rows(&gamma_hi);
+            let nonzero = |g: &DMatrix<f64>| -> Vec<usize> {
+                (0..g.ncols())
+                    .filter(|&j| g.column(j).iter().any(|v| *v != 0.0))
+                    .collect()
+            };
+            let (u0_cols, hi_cols) = (nonzero(&gamma0), nonzero(&gamma_hi));
+            let mut columns: Vec<Vec<f64>> = phi_b.column_iter().map(|c| c.iter().copied().collect()).collect();
+            columns.extend(u0_cols.iter().map(|&j| gamma0.column(j).iter().copied().collect()));
+            columns.extend(hi_cols.iter().map(|&j| gamma_hi.column(j).iter().copied().collect()));
             blocks.push(Block {
                 start: perm.len(),
-                phi: DMatrix::from_fn(idx.len(), idx.len(), |i, j| phi[(idx[i], idx[j])]),
-                gamma0: rows(&gammas[0]),
-                gamma_hi: rows(&gamma_hi),
+                fused: PaddedMatrix::from_columns(idx.len(), &columns),
+                phi: phi_b,
+                gamma0,
+                gamma_hi,
+                u0_cols,
+                hi_cols,
             });
             perm.extend(idx);
         }
@@ -105,7 +151,30 @@ impl Linear {
         for (p, &i) in perm.iter().enumerate() {
             pos[i] = p;
         }
-        Ok(Self { blocks, perm, pos })
+        Ok(Self {
+            blocks,
+            perm,
+            pos,
+            arch: pulp::Arch::new(),
+            fused: method == LinearMethod::Blocked,
+        })
+    }
+
+    /// A work space for [`Linear::step`].
+    pub(crate) fn scratch(&self) -> LinearScratch {
+        let n = self.perm.len();
+        let w = self.blocks.iter().map(|b| b.fused.cols()).max().unwrap_or(0);
+        let y = self
+            .blocks
+            .iter()
+            .map(|b| b.phi.nrows().div_ceil(8) * 8)
+            .max()
+            .unwrap_or(0);
+        LinearScratch {
+            next: DVector::zeros(n),
+            w: vec![0.0; w],
+            y: vec![0.0; y],
+        }
     }
 
     /// Number of decoupled blocks.
@@ -128,8 +197,30 @@ impl Linear {
         self.pos[i]
     }
 
-    /// q ← Φ q + Γ₀ u0 + Γ_hi c_hi, using `scratch` (same length as q).
-    pub(crate) fn step(&self, q: &mut DVector<f64>, scratch: &mut DVector<f64>, u0: &[f64], c_hi: &[f64]) {
+    /// q ← Φ q + Γ₀ u0 + Γ_hi c_hi.
+    pub(crate) fn step(&self, q: &mut DVector<f64>, scratch: &mut LinearScratch, u0: &[f64], c_hi: &[f64]) {
+        if !self.fused {
+            return self.step_gemv(q, &mut scratch.next, u0, c_hi);
+        }
+        for b in &self.blocks {
+            let len = b.phi.nrows();
+            let w = &mut scratch.w[..b.fused.cols()];
+            w[..len].copy_from_slice(&q.as_slice()[b.start..b.start + len]);
+            for (slot, &j) in w[len..].iter_mut().zip(&b.u0_cols) {
+                *slot = u0[j];
+            }
+            let off = len + b.u0_cols.len();
+            for (slot, &j) in w[off..].iter_mut().zip(&b.hi_cols) {
+                *slot = c_hi[j];
+            }
+            b.fused.mul_vec(self.arch, w, &mut scratch.y);
+            scratch.next.as_mut_slice()[b.start..b.start + len].copy_from_slice(&scratch.y[..len]);
+        }
+        std::mem::swap(q, &mut scratch.next);
+    }
+
+    /// The same step as a chain of nalgebra `gemv` calls.
+    fn step_gemv(&self, q: &mut DVector<f64>, scratch: &mut DVector<f64>, u0: &[f64], c_hi: &[f64]) {
         let u0 = nalgebra::DVectorView::from_slice(u0, u0.len());
         let c_hi = nalgebra::DVectorView::from_slice(c_hi, c_hi.len());
         for b in &self.blocks {
@@ -178,4 +269,34 @@ fn coupled_blocks(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
         blocks[block_of_root[r]].push(i);
     }
     blocks
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{LinearMethod, Rotor, TruthIntegrator, TruthSettings, presets};
+
+    /// The fused, vectorised products give the same trajectory as the chain
+    /// of nalgebra `gemv` calls, bit for bit, through the first contact and
+    /// 0.1 s of rub (0.77 s of the paper run-up, 77,000 sub-steps).
+    #[test]
+    fn fused_products_equal_the_gemv_chain_bit_for_bit() {
+        let rotor = Rotor::new(presets::paper()).unwrap();
+        let mut fused = TruthIntegrator::new(&rotor, TruthSettings::default()).unwrap();
+        let settings = TruthSettings {
+            linear: LinearMethod::BlockedGemv,
+            ..Default::default()
+        };
+        let mut reference = TruthIntegrator::new(&rotor, settings).unwrap();
+        for k in 1..=77 {
+            let t = k as f64 * 0.01;
+            fused.advance_to(t);
+            reference.advance_to(t);
+            let (a, b) = (fused.snapshot(), reference.snapshot());
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a.coords), bits(&b.coords), "t = {t}");
+            assert_eq!(a.whirl.to_bits(), b.whirl.to_bits());
+        }
+        assert!(fused.contact_steps()[0] > 1_000, "{:?}", fused.contact_steps());
+        assert_eq!(fused.contact_steps(), reference.contact_steps());
+    }
 }

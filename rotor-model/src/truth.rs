@@ -29,7 +29,7 @@ use crate::config::{SpeedProfile, positive};
 use crate::contact::{ContactForce, NodeMotion, contact_force};
 use crate::discretize::discretize_polynomial;
 use crate::fe::{dof_x, dof_y};
-use crate::linear::{Linear, LinearMethod};
+use crate::linear::{Linear, LinearMethod, LinearScratch};
 use crate::{ModelError, Rotor};
 
 /// Initial state of a truth run.
@@ -125,7 +125,7 @@ pub struct TruthIntegrator {
     linear: Linear,
     state: TruthState,
     q: DVector<f64>,
-    scratch: DVector<f64>,
+    scratch: LinearScratch,
     /// Internal positions of the probed coordinates: per contact plane
     /// [y, x, vy, vx], then the monitor node [y, x].
     probes: Vec<usize>,
@@ -158,6 +158,7 @@ impl TruthIntegrator {
         probe_index.extend([dof_y(monitor), dof_x(monitor)]);
         let probes = probe_index.iter().map(|&i| linear.position(i)).collect();
         let n_states = rotor.n_states();
+        let scratch = linear.scratch();
         let mut me = Self {
             rotor: rotor.clone(),
             u0: vec![0.0; layout.n_inputs],
@@ -178,7 +179,7 @@ impl TruthIntegrator {
                 first_contact: None,
             },
             q: DVector::zeros(n_states),
-            scratch: DVector::zeros(n_states),
+            scratch,
             probes,
             monitor,
         };

@@ -1,0 +1,160 @@
+//! The truth sub-step's matrix–vector product, vectorised.
+//!
+//! ```text
+//! y = M w,   M = [Φ_b | Γ₀,b (non-zero columns) | Γ_hi,b (non-zero columns)],   w = [q_b; u₀; c_hi]
+//! y_i = (((m_i0 w_0) + m_i1 w_1) + m_i2 w_2) + …      (left to right, one rounding per product and per sum)
+//! ```
+//!
+//! The sum runs over the columns in the same order, with the same separate
+//! multiply and add (no fused multiply–add: Rust does not contract), as the
+//! chain of nalgebra `gemv` calls it replaces (Φ, then Γ₀, then Γ_hi, one
+//! column after the other), so the result is the same bit for bit. The
+//! only difference: columns of Γ that are exactly zero on the block are
+//! skipped, which adds ±0 and cannot change a sum except turn a partial sum
+//! of −0 into +0 (`linear.rs`'s test checks the identity over a run into
+//! contact).
+//!
+//! Speed comes from the layout and the instruction set, not from doing
+//! less: M is column-major with its rows padded to a multiple of 8, a group
+//! of up to 48 rows is accumulated in registers across all columns (so y
+//! is written once), and the loop is compiled for AVX2 / AVX-512 and picked
+//! at run time by `pulp` (safe dispatch; the crate forbids `unsafe`).
+
+/// Rows per register chunk (one AVX-512 register, two AVX2 registers).
+const LANES: usize = 8;
+/// Chunks accumulated together: 6 × 8 rows = 48 accumulators, within the
+/// 16 (AVX2) or 32 (AVX-512) vector registers.
+const MAX_GROUP: usize = 6;
+
+/// A column-major matrix with rows padded to a multiple of [`LANES`].
+#[derive(Debug, Clone)]
+pub(crate) struct PaddedMatrix {
+    rows: usize,
+    ld: usize,
+    cols: usize,
+    data: Vec<f64>,
+}
+
+impl PaddedMatrix {
+    /// From column vectors of length `rows` each.
+    pub(crate) fn from_columns(rows: usize, columns: &[Vec<f64>]) -> Self {
+        let ld = rows.div_ceil(LANES) * LANES;
+        let mut data = vec![0.0; ld * columns.len()];
+        for (j, c) in columns.iter().enumerate() {
+            assert_eq!(c.len(), rows, "column length");
+            data[j * ld..j * ld + rows].copy_from_slice(c);
+        }
+        Self {
+            rows,
+            ld,
+            cols: columns.len(),
+            data,
+        }
+    }
+
+    /// Number of columns.
+    pub(crate) fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// `y[..rows] ← M w` (see the module docs). `y` must hold `ld` values
+    /// (the padding rows get zeros).
+    pub(crate) fn mul_vec(&self, arch: pulp::Arch, w: &[f64], y: &mut [f64]) {
+        assert_eq!(w.len(), self.cols, "w length");
+        assert!(y.len() >= self.ld, "y length");
+        if self.cols == 0 {
+            y[..self.rows].fill(0.0);
+            return;
+        }
+        arch.dispatch(MulVec { m: self, w, y });
+    }
+}
+
+/// The product as a `pulp` operation: `with_simd` is monomorphised for each
+/// instruction set and inlined into a function compiled for it, so the
+/// plain loops below are vectorised with AVX2 or AVX-512. (A closure is not
+/// enough: its body stays a separate function compiled for the baseline.)
+struct MulVec<'a> {
+    m: &'a PaddedMatrix,
+    w: &'a [f64],
+    y: &'a mut [f64],
+}
+
+impl pulp::WithSimd for MulVec<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self { m, w, y } = self;
+        let chunks = m.ld / LANES;
+        let mut c0 = 0;
+        while c0 < chunks {
+            let g = (chunks - c0).min(MAX_GROUP);
+            match g {
+                1 => group::<1>(m, c0, w, y),
+                2 => group::<2>(m, c0, w, y),
+                3 => group::<3>(m, c0, w, y),
+                4 => group::<4>(m, c0, w, y),
+                5 => group::<5>(m, c0, w, y),
+                _ => group::<MAX_GROUP>(m, c0, w, y),
+            }
+            c0 += g;
+        }
+    }
+}
+
+/// Rows `8 c0 .. 8 (c0 + G)` of `M w`, accumulated in registers.
+#[inline(always)]
+fn group<const G: usize>(m: &PaddedMatrix, c0: usize, w: &[f64], y: &mut [f64]) {
+    let r0 = c0 * LANES;
+    let span = G * LANES;
+    let mut acc = [[0.0f64; LANES]; G];
+    let first = &m.data[r0..r0 + span];
+    let w0 = w[0];
+    for (c, a) in acc.iter_mut().enumerate() {
+        for (k, v) in a.iter_mut().enumerate() {
+            *v = first[c * LANES + k] * w0;
+        }
+    }
+    for (j, &wj) in w.iter().enumerate().skip(1) {
+        let col = &m.data[j * m.ld + r0..j * m.ld + r0 + span];
+        for (c, a) in acc.iter_mut().enumerate() {
+            for (k, v) in a.iter_mut().enumerate() {
+                *v += col[c * LANES + k] * wj;
+            }
+        }
+    }
+    for (c, a) in acc.iter().enumerate() {
+        y[r0 + c * LANES..r0 + (c + 1) * LANES].copy_from_slice(a);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Bit-for-bit equal to the left-to-right sum, for every group size.
+    #[test]
+    fn equals_left_to_right_sum_bit_for_bit() {
+        for rows in [1usize, 7, 8, 9, 36, 47, 48, 49, 100] {
+            let cols: Vec<Vec<f64>> = (0..13)
+                .map(|j| {
+                    (0..rows)
+                        .map(|i| ((i * 31 + j * 17) as f64 * 0.713).sin() * 1e3)
+                        .collect()
+                })
+                .collect();
+            let w: Vec<f64> = (0..13).map(|j| (j as f64 * 1.37).cos() * 1e-2).collect();
+            let m = PaddedMatrix::from_columns(rows, &cols);
+            let mut y = vec![f64::NAN; m.ld];
+            m.mul_vec(pulp::Arch::new(), &w, &mut y);
+            for i in 0..rows {
+                let mut s = cols[0][i] * w[0];
+                for j in 1..13 {
+                    s += cols[j][i] * w[j];
+                }
+                assert_eq!(y[i].to_bits(), s.to_bits(), "rows {rows}, row {i}");
+            }
+        }
+    }
+}
