@@ -16,8 +16,19 @@
 //! `blockdiag(A_d, I)`, correction in the 4 columns of each plane). With
 //! `N > 1` the product is dense ([`JacobianStructure::Dense`]). Runs of
 //! sub-steps without contact are applied as one precomputed power of
-//! `Φ_h`, so a sample without contact costs no matrix product, and one in
-//! contact costs one `n × n` product per contact sub-step.
+//! `Φ_h`, so a sample without contact costs no matrix product. In contact
+//! the product is formed in low-rank form, never as `N` dense products:
+//!
+//! ```text
+//! Λ_{j+1} = Φ Λ_j + D_j R_j,   R_j = Λ_j[J, :]   (r = 4 rows per plane)
+//! ⇒ Λ_N  = Φ^N + Σ_{j in contact} (Φ^{N-1-j} D_j) R_j
+//!    R_j  = Φ^j[J, :] + Σ_{i < j in contact} (Φ^{j-1-i}[J, :] D_i) R_i
+//! ```
+//!
+//! with the powers `Φ^l = blockdiag(Φ_h^l, I)` precomputed: `O(c n² r)` for
+//! `c` contact sub-steps instead of `O(c n³)`, so a stabilised step costs a
+//! small multiple of the paper's whatever `N` is. The chain of `N` dense
+//! products is kept as the tests' reference.
 
 use nalgebra::{DMatrix, DVector};
 use rotor_model::contact::{NodeMotion, contact_force, contact_jacobian};
@@ -62,9 +73,19 @@ pub struct RotorProcess {
     c_hi: Vec<DVector<f64>>,
     eta: DVector<f64>,
     eta_next: DVector<f64>,
+    // Work space of the chain product, the tests' reference only.
+    #[cfg_attr(not(test), allow(dead_code))]
     m: DMatrix<f64>,
+    #[cfg_attr(not(test), allow(dead_code))]
     tmp: DMatrix<f64>,
+    #[cfg_attr(not(test), allow(dead_code))]
     rows: DMatrix<f64>,
+    /// Low-rank form of Λ (`N > 1`): the rows `R_j = Λ_j[J, :]` at each
+    /// contact sub-step, `Φ^l D_j`, a `r × r` product, the contact list.
+    lr_rows: Vec<DMatrix<f64>>,
+    lr_w: DMatrix<f64>,
+    lr_small: DMatrix<f64>,
+    contact_list: Vec<usize>,
     contact_substeps: u64,
 }
 
@@ -155,6 +176,10 @@ impl RotorProcess {
             m: DMatrix::zeros(n, n),
             tmp: DMatrix::zeros(n, n),
             rows: DMatrix::zeros(r, n),
+            lr_rows: (0..substeps).map(|_| DMatrix::zeros(r, n)).collect(),
+            lr_w: DMatrix::zeros(n, r),
+            lr_small: DMatrix::zeros(r, r),
+            contact_list: Vec::with_capacity(substeps),
             planes,
             contact_substeps: 0,
         })
@@ -290,6 +315,7 @@ impl RotorProcess {
 
     /// `m ← blockdiag(Φ_h^l, I) m`, or `m ← powers[l]` if `m` is still the
     /// identity.
+    #[cfg(test)]
     fn apply_power(&mut self, l: usize, started: &mut bool) {
         if l == 0 {
             return;
@@ -300,6 +326,83 @@ impl RotorProcess {
         } else {
             self.m.copy_from(&self.powers[l]);
             *started = true;
+        }
+    }
+
+    /// `values ← Λ_N` in the low-rank form of the module docs.
+    fn low_rank_product(&mut self, values: &mut DMatrix<f64>) {
+        let n_sub = self.substeps;
+        self.contact_list.clear();
+        self.contact_list.extend((0..n_sub).filter(|&j| self.contact_at[j]));
+        values.copy_from(&self.powers[n_sub]);
+        let r = self.jac_columns.len();
+        for a in 0..self.contact_list.len() {
+            let j = self.contact_list[a];
+            let (done, rest) = self.lr_rows.split_at_mut(a);
+            let rows = &mut rest[0];
+            // R_j = Φ^j[J, :] + Σ_{i < j} (Φ^{j-1-i}[J, :] D_i) R_i
+            for (row, &col) in self.jac_columns.iter().enumerate() {
+                rows.row_mut(row).copy_from(&self.powers[j].row(col));
+            }
+            for (b, earlier) in done.iter().enumerate() {
+                let i = self.contact_list[b];
+                let (power, d) = (&self.powers[j - 1 - i], &self.d_pool[i]);
+                for (row, &col) in self.jac_columns.iter().enumerate() {
+                    for c in 0..r {
+                        self.lr_small[(row, c)] = power.row(col).dot(&d.column(c).transpose());
+                    }
+                }
+                rows.gemm(1.0, &self.lr_small, earlier, 1.0);
+            }
+            // Λ_N += (Φ^{N-1-j} D_j) R_j
+            Faer::gemm(
+                &mut self.lr_w,
+                false,
+                1.0,
+                &self.powers[n_sub - 1 - j],
+                Op::N,
+                &self.d_pool[j],
+                Op::N,
+            );
+            Faer::gemm(values, true, 1.0, &self.lr_w, Op::N, rows, Op::N);
+        }
+    }
+
+    /// `values ← Λ_N` as the chain of dense products
+    /// `(Φ + D_j E_Jᵀ) ⋯` (the reference of the tests).
+    #[cfg(test)]
+    fn chain_product(&mut self, values: &mut DMatrix<f64>) {
+        let mut started = false;
+        let mut pending = 0;
+        for j in 0..self.substeps {
+            if !self.contact_at[j] {
+                pending += 1;
+                continue;
+            }
+            self.apply_power(pending, &mut started);
+            pending = 0;
+            // m ← (Φ_aug + D_j E_Jᵀ) m = Φ_aug m + D_j m[J, :]
+            if started {
+                for (r, &col) in self.jac_columns.iter().enumerate() {
+                    self.rows.row_mut(r).copy_from(&self.m.row(col));
+                }
+                Faer::gemm(&mut self.tmp, false, 1.0, &self.powers[1], Op::N, &self.m, Op::N);
+            } else {
+                self.rows.fill(0.0);
+                for (r, &col) in self.jac_columns.iter().enumerate() {
+                    self.rows[(r, col)] = 1.0;
+                }
+                self.tmp.copy_from(&self.powers[1]);
+                started = true;
+            }
+            Faer::gemm(&mut self.tmp, true, 1.0, &self.d_pool[j], Op::N, &self.rows, Op::N);
+            std::mem::swap(&mut self.m, &mut self.tmp);
+        }
+        self.apply_power(pending, &mut started);
+        if started {
+            values.copy_from(&self.m);
+        } else {
+            values.copy_from(&self.base);
         }
     }
 }
@@ -342,38 +445,7 @@ impl ProcessModel for RotorProcess {
             }
             return;
         }
-        let mut started = false;
-        let mut pending = 0;
-        for j in 0..self.substeps {
-            if !self.contact_at[j] {
-                pending += 1;
-                continue;
-            }
-            self.apply_power(pending, &mut started);
-            pending = 0;
-            // m ← (Φ_aug + D_j E_Jᵀ) m = Φ_aug m + D_j m[J, :]
-            if started {
-                for (r, &col) in self.jac_columns.iter().enumerate() {
-                    self.rows.row_mut(r).copy_from(&self.m.row(col));
-                }
-                Faer::gemm(&mut self.tmp, false, 1.0, &self.powers[1], Op::N, &self.m, Op::N);
-            } else {
-                self.rows.fill(0.0);
-                for (r, &col) in self.jac_columns.iter().enumerate() {
-                    self.rows[(r, col)] = 1.0;
-                }
-                self.tmp.copy_from(&self.powers[1]);
-                started = true;
-            }
-            Faer::gemm(&mut self.tmp, true, 1.0, &self.d_pool[j], Op::N, &self.rows, Op::N);
-            std::mem::swap(&mut self.m, &mut self.tmp);
-        }
-        self.apply_power(pending, &mut started);
-        if started {
-            values.copy_from(&self.m);
-        } else {
-            values.copy_from(&self.base);
-        }
+        self.low_rank_product(values);
     }
 }
 
@@ -513,6 +585,30 @@ mod tests {
             println!("substeps {substeps}: worst relative column error {worst:e}");
             assert!(worst <= 1e-6, "substeps {substeps}: worst column error {worst:e}");
         }
+    }
+
+    /// The low-rank Λ of 20 sub-steps equals the chain of 20 dense
+    /// products to rounding (1e-12 of the largest entry: both sum the same
+    /// terms, in a different order).
+    #[test]
+    fn low_rank_product_equals_the_chain_of_products() {
+        let rotor = paper_rotor();
+        let (k, x) = contact_state(&rotor);
+        let mut process = RotorProcess::new(&rotor, &settings(20, InputHold::CubicHermite)).unwrap();
+        let n = x.len();
+        let mut next = DVector::zeros(n);
+        process.propagate(k, &x, &mut next);
+        let in_contact = process.contact_at.iter().filter(|c| **c).count();
+        assert!(in_contact >= 10, "{in_contact} contact sub-steps");
+        let (mut fast, mut chain) = (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
+        process.jacobian(k, &x, &mut fast);
+        process.chain_product(&mut chain);
+        let err = (&fast - &chain).amax() / chain.amax();
+        assert!(err <= 1e-12, "relative difference {err:e}");
+        assert!(
+            (&fast - &process.base).amax() > 1e-3 * chain.amax(),
+            "the contact terms matter"
+        );
     }
 
     /// Two contact planes (here both at node 5, so their Jacobian columns
