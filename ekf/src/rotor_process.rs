@@ -80,9 +80,10 @@ pub struct RotorProcess {
     tmp: DMatrix<f64>,
     #[cfg_attr(not(test), allow(dead_code))]
     rows: DMatrix<f64>,
-    /// Low-rank form of Λ (`N > 1`): the rows `R_j = Λ_j[J, :]` at each
-    /// contact sub-step, `Φ^l D_j`, a `r × r` product, the contact list.
-    lr_rows: Vec<DMatrix<f64>>,
+    /// Low-rank form of Λ (`N > 1`): the stacked rows `R_j = Λ_j[J, :]` of
+    /// the contact sub-steps, the stacked `Φ^{N-1-j} D_j`, a `r × r`
+    /// product, the contact sub-steps.
+    lr_rows: DMatrix<f64>,
     lr_w: DMatrix<f64>,
     lr_small: DMatrix<f64>,
     contact_list: Vec<usize>,
@@ -176,8 +177,8 @@ impl RotorProcess {
             m: DMatrix::zeros(n, n),
             tmp: DMatrix::zeros(n, n),
             rows: DMatrix::zeros(r, n),
-            lr_rows: (0..substeps).map(|_| DMatrix::zeros(r, n)).collect(),
-            lr_w: DMatrix::zeros(n, r),
+            lr_rows: DMatrix::zeros(r * substeps, n),
+            lr_w: DMatrix::zeros(n, r * substeps),
             lr_small: DMatrix::zeros(r, r),
             contact_list: Vec::with_capacity(substeps),
             planes,
@@ -329,43 +330,47 @@ impl RotorProcess {
         }
     }
 
-    /// `values ← Λ_N` in the low-rank form of the module docs.
+    /// `values ← Λ_N` in the low-rank form of the module docs. The terms
+    /// `(Φ^{N-1-j} D_j) R_j` are stacked, `W = [W_1 … W_c]` (`n × c r`) and
+    /// `R = [R_1; …; R_c]` (`c r × n`), and added as one product `W R`.
     fn low_rank_product(&mut self, values: &mut DMatrix<f64>) {
         let n_sub = self.substeps;
         self.contact_list.clear();
         self.contact_list.extend((0..n_sub).filter(|&j| self.contact_at[j]));
         values.copy_from(&self.powers[n_sub]);
         let r = self.jac_columns.len();
-        for a in 0..self.contact_list.len() {
+        let c = self.contact_list.len();
+        for a in 0..c {
             let j = self.contact_list[a];
-            let (done, rest) = self.lr_rows.split_at_mut(a);
-            let rows = &mut rest[0];
             // R_j = Φ^j[J, :] + Σ_{i < j} (Φ^{j-1-i}[J, :] D_i) R_i
             for (row, &col) in self.jac_columns.iter().enumerate() {
-                rows.row_mut(row).copy_from(&self.powers[j].row(col));
+                self.lr_rows.row_mut(a * r + row).copy_from(&self.powers[j].row(col));
             }
-            for (b, earlier) in done.iter().enumerate() {
+            for b in 0..a {
                 let i = self.contact_list[b];
                 let (power, d) = (&self.powers[j - 1 - i], &self.d_pool[i]);
                 for (row, &col) in self.jac_columns.iter().enumerate() {
-                    for c in 0..r {
-                        self.lr_small[(row, c)] = power.row(col).dot(&d.column(c).transpose());
+                    for k in 0..r {
+                        self.lr_small[(row, k)] = power.row(col).dot(&d.column(k).transpose());
                     }
                 }
-                rows.gemm(1.0, &self.lr_small, earlier, 1.0);
+                let (done, mut rest) = self.lr_rows.rows_range_pair_mut(0..a * r, a * r..(a + 1) * r);
+                rest.gemm(1.0, &self.lr_small, &done.rows(b * r, r), 1.0);
             }
-            // Λ_N += (Φ^{N-1-j} D_j) R_j
-            Faer::gemm(
-                &mut self.lr_w,
-                false,
-                1.0,
-                &self.powers[n_sub - 1 - j],
-                Op::N,
-                &self.d_pool[j],
-                Op::N,
-            );
-            Faer::gemm(values, true, 1.0, &self.lr_w, Op::N, rows, Op::N);
+            // W_j = Φ^{N-1-j} D_j
+            self.lr_w
+                .columns_mut(a * r, r)
+                .gemm(1.0, &self.powers[n_sub - 1 - j], &self.d_pool[j], 0.0);
         }
+        if c == 0 {
+            return;
+        }
+        let n = values.nrows();
+        let ld = self.lr_rows.nrows();
+        let dst = faer::MatMut::from_column_major_slice_mut(values.as_mut_slice(), n, n);
+        let w = faer::MatRef::from_column_major_slice(&self.lr_w.as_slice()[..n * c * r], n, c * r);
+        let rows = faer::MatRef::from_column_major_slice_with_stride(self.lr_rows.as_slice(), c * r, n, ld);
+        faer::linalg::matmul::matmul(dst, faer::Accum::Add, w, rows, 1.0, faer::Par::Seq);
     }
 
     /// `values ← Λ_N` as the chain of dense products
