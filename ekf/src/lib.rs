@@ -9,6 +9,7 @@ mod estimator;
 mod filter;
 mod linalg;
 mod mhe;
+mod mhe_estimator;
 mod model;
 mod offline;
 mod rotor_process;
@@ -26,6 +27,7 @@ pub use estimator::{ContactEstimate, ContactForceEstimator};
 pub use filter::{Divergence, Ekf, FilterSetup, Stage, StateBound, Stats, StepStatus};
 pub use linalg::{DenseKernels, Faer, Nalgebra, Op};
 pub use mhe::{LinearWindow, WindowSolution, solve_window};
+pub use mhe_estimator::{MheSettings, MheStats, MovingHorizonEstimator};
 pub use model::{
     JacobianStructure, LinearMeasurement, MeasurementModel, MeasurementStructure, ProcessModel, SelectionMeasurement,
 };
