@@ -1,13 +1,28 @@
 #![doc = include_str!("../README.md")]
 #![forbid(unsafe_code)]
 
+mod cosim;
+mod error;
+pub mod figures;
 mod readings;
 mod regime;
+mod report;
+mod study;
 
+pub use cosim::{
+    Block, ContactMeasures, ESTIMATORS, EstimatorChoice, ResolvedEstimator, ResultsTable, RunResult, RunUp,
+    SAMPLE_TIME, SECTION_4, SIGMA_R, contact_measures, resolve_estimators, run, scenario,
+};
+pub use error::ValidationError;
 pub use readings::{
     EigenRow, PaperCriteria, Reading, ReadingOutcome, eigenfrequency_table, reading_grid, run_reading, score,
 };
-pub use regime::{RegimeCell, RegimeMap, RegimeSettings, run_regime_map};
+pub use regime::{RegimeCell, RegimeMap, RegimeSettings, run_regime_map, run_regime_map_with};
+pub use report::{GoalRow, ReportSettings, ReportSummary, RobustRow, Table2Row, generate};
+pub use study::{
+    BlockResult, PAPER_TABLE_2, ScenarioFacts, Study, StudySettings, Variant, mean_sd, paper_figures, run_study,
+    table2_figures,
+};
 
 /// Runs the paper's run-up (eq. 43) for `duration` seconds with the truth
 /// integrator and returns the whirl of the last second, the first contact

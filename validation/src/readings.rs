@@ -35,6 +35,18 @@ pub struct Reading {
 }
 
 impl Reading {
+    /// The reading the project adopts: `rotor_model::presets::paper()` (E =
+    /// 190 GPa, printed k_b, from rest, geometric slip, 10 µs), the FMU's.
+    pub fn adopted() -> Self {
+        Self {
+            e: Table1Reading::Steel,
+            bearing_stiffness: 1e9,
+            from_sag: false,
+            slip: SlipVelocity::Geometric,
+            step: 1e-5,
+        }
+    }
+
     /// The rotor of this reading with the given friction coefficient.
     pub fn rotor(&self, mu: f64) -> Result<Rotor, ModelError> {
         let mut cfg = presets::paper_with(self.e);

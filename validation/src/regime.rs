@@ -81,6 +81,16 @@ pub struct RegimeMap {
 
 /// Runs the map on the rayon pool.
 pub fn run_regime_map(base: &RotorConfig, truth: &TruthSettings, s: &RegimeSettings) -> Result<RegimeMap, ModelError> {
+    run_regime_map_with(base, truth, s, &|| {})
+}
+
+/// [`run_regime_map`] calling `tick` after each cell (a progress bar).
+pub fn run_regime_map_with(
+    base: &RotorConfig,
+    truth: &TruthSettings,
+    s: &RegimeSettings,
+    tick: &(dyn Fn() + Sync),
+) -> Result<RegimeMap, ModelError> {
     let points: Vec<(f64, f64)> = s.mu.iter().flat_map(|&m| s.k_s.iter().map(move |&k| (m, k))).collect();
     let start = Instant::now();
     let cells = points
@@ -91,6 +101,7 @@ pub fn run_regime_map(base: &RotorConfig, truth: &TruthSettings, s: &RegimeSetti
             cfg.contacts[0].stiffness_factor = k_s;
             let rotor = rotor_model::Rotor::new(cfg)?;
             let run = run_up_summary(&rotor, truth.clone(), s.duration, s.sample)?;
+            tick();
             Ok(RegimeCell { mu, k_s, run })
         })
         .collect::<Result<Vec<_>, ModelError>>()?;
