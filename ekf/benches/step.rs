@@ -14,7 +14,9 @@
 //!
 //! Run with `cargo bench -p ekf --bench step`; after criterion's own report
 //! a table of medians and speed-ups over dense nalgebra is printed, read
-//! back from criterion's `estimates.json` files.
+//! back from criterion's `estimates.json` files. With `EKF_STEP_PNG=path`
+//! the medians are also drawn as a log–log PNG of step time against the
+//! number of elements, one line per back end (`docs/performance.md`).
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -204,4 +206,74 @@ fn main() {
     bench_solve(&mut criterion);
     criterion.final_summary();
     print_table();
+    if let (Some(path), Some(home)) = (std::env::var_os("EKF_STEP_PNG"), criterion_home()) {
+        match plot(&home, Path::new(&path)) {
+            Ok(()) => println!("\nwrote {}", Path::new(&path).display()),
+            Err(e) => eprintln!("plot failed: {e}"),
+        }
+    }
+}
+
+/// Log–log plot of the medians: step time against elements, per back end.
+fn plot(home: &Path, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    use plotters::prelude::*;
+    use plotters::style::FontStyle;
+    plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+        .map_err(|_| "the embedded DejaVu Sans font is invalid")?;
+    let series: Vec<(&str, Vec<(f64, f64)>)> = BACKENDS
+        .iter()
+        .map(|b| {
+            let pts = ELEMENTS
+                .iter()
+                .filter_map(|&e| median_seconds(home, b, e).map(|t| (e as f64, t)))
+                .collect();
+            (*b, pts)
+        })
+        .collect();
+    let all: Vec<f64> = series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)).collect();
+    if all.is_empty() {
+        return Err("no medians found".into());
+    }
+    let lo = all.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
+    let hi = all.iter().cloned().fold(0.0, f64::max) * 2.0;
+    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "EKF predict + update, real rotor, 1 ms trapezoidal step, 4 sensors",
+            ("sans-serif", 20),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d((6.0..170.0).log_scale(), (lo..hi).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("elements (n = 8 (elements + 1) + 2 states)")
+        .y_desc("median step time (s)")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0e}"))
+        .draw()?;
+    let colours = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+    ];
+    for ((name, pts), colour) in series.iter().zip(colours) {
+        let style = ShapeStyle::from(&colour).stroke_width(2);
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), style))?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
 }

@@ -35,6 +35,7 @@ use rotor_model::contact::{NodeMotion, contact_force, contact_jacobian};
 use rotor_model::fe::{dof_x, dof_y};
 use rotor_model::{ContactPlane, Rotor, SpeedProfile, discretize_polynomial};
 
+#[cfg(test)]
 use crate::linalg::{DenseKernels, Faer, Op};
 use crate::settings::{EstimatorSettings, InputHold};
 use crate::{EkfError, JacobianStructure, ProcessModel};

@@ -1,6 +1,9 @@
 //! Truth-integrator benchmarks: the paper's 5 s run-up at the default 10 µs
-//! step (500,000 sub-steps, 72 states, rub from 0.66 s), plane-blocked
-//! against the full n×n product, and one sub-step on finer meshes.
+//! step (500,000 sub-steps, 72 states, rub from 0.66 s): the fused,
+//! vectorised plane-blocked product (default), the same blocks as a chain
+//! of nalgebra `gemv` calls (before the profile pass) and the full n×n
+//! product (the naive dense path); run-ups on both cores (regime-map
+//! throughput); one sub-step on finer meshes.
 //!
 //! `cargo bench -p rotor-model --bench truth`
 
@@ -10,8 +13,8 @@ use rotor_model::{LinearMethod, Rotor, TruthIntegrator, TruthSettings, presets};
 fn paper_run(c: &mut Criterion) {
     let rotor = Rotor::new(presets::paper()).unwrap();
     let mut g = c.benchmark_group("truth_paper_5s_10us");
-    g.sample_size(10);
-    for method in [LinearMethod::Blocked, LinearMethod::Full] {
+    g.sample_size(10).warm_up_time(std::time::Duration::from_secs(1));
+    for method in [LinearMethod::Blocked, LinearMethod::BlockedGemv, LinearMethod::Full] {
         g.bench_function(BenchmarkId::from_parameter(format!("{method:?}")), |b| {
             b.iter(|| {
                 let mut sim = TruthIntegrator::new(
@@ -28,6 +31,44 @@ fn paper_run(c: &mut Criterion) {
             })
         });
     }
+    g.finish();
+}
+
+/// Four 5 s run-ups (μ = 0.1, 0.2, 0.3, 0.5), two on each of two threads:
+/// the regime map's work (`validation::run_regime_map` runs one run-up per
+/// (μ, k_s) cell on every core). Run-ups per second = 4 / median.
+fn runups_two_threads(c: &mut Criterion) {
+    let mut g = c.benchmark_group("truth_runups_2_threads");
+    g.sample_size(10).warm_up_time(std::time::Duration::from_secs(1));
+    let rotors: Vec<Rotor> = [0.1, 0.2, 0.3, 0.5]
+        .iter()
+        .map(|&mu| {
+            let mut cfg = presets::paper();
+            cfg.contacts[0].friction = mu;
+            Rotor::new(cfg).unwrap()
+        })
+        .collect();
+    g.bench_function("4_runups", |b| {
+        b.iter(|| {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = rotors
+                    .chunks(2)
+                    .map(|pair| {
+                        s.spawn(move || {
+                            pair.iter()
+                                .map(|r| {
+                                    let mut sim = TruthIntegrator::new(r, TruthSettings::default()).unwrap();
+                                    sim.advance_to(5.0);
+                                    sim.contact_steps()[0]
+                                })
+                                .sum::<u64>()
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().unwrap()).sum::<u64>()
+            })
+        })
+    });
     g.finish();
 }
 
@@ -76,5 +117,5 @@ fn discretisation(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, paper_run, substep_vs_mesh, discretisation);
+criterion_group!(benches, paper_run, runups_two_threads, substep_vs_mesh, discretisation);
 criterion_main!(benches);
