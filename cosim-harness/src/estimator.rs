@@ -4,8 +4,8 @@
 //! The master talks to estimators through the small [`Estimator`] trait, so
 //! that a new estimator (a later `ekf` configuration, a moving-horizon
 //! estimator) plugs in by implementing two methods. [`EkfEstimator`] wraps
-//! `ekf::ContactForceEstimator` in its `paper` and `stabilised`
-//! configurations.
+//! `ekf::ContactForceEstimator` in its `paper`, `stabilised` and
+//! `constrained` configurations and `ekf::MovingHorizonEstimator` (`mhe`).
 //!
 //! Timing: the estimator's sample k is the communication point t_k = k·h.
 //! After the FMUs have stepped to t_{k+1}, the block reads its measured
@@ -71,12 +71,23 @@ pub trait Estimator {
     fn step(&mut self, t: f64, z: &[f64]) -> Result<StepOutcome, HarnessError>;
     /// The current estimate.
     fn estimate(&self) -> Estimate;
+    /// Steps whose optimiser failed and whose estimate is the fallback
+    /// filter's (`mhe`: clarabel status other than solved); `None` for an
+    /// estimator without an optimiser.
+    fn solver_fallbacks(&self) -> Option<u64> {
+        None
+    }
 }
 
-/// `ekf::ContactForceEstimator` (structured faer back end) as an
-/// [`Estimator`].
+/// `ekf::ContactForceEstimator` (structured faer back end) or
+/// `ekf::MovingHorizonEstimator` as an [`Estimator`].
 pub struct EkfEstimator {
-    inner: ekf::ContactForceEstimator,
+    inner: Inner,
+}
+
+enum Inner {
+    Ekf(Box<ekf::ContactForceEstimator>),
+    Mhe(Box<ekf::MovingHorizonEstimator>),
 }
 
 impl EkfEstimator {
@@ -92,13 +103,27 @@ impl EkfEstimator {
     ) -> Result<ekf::EstimatorSettings, HarnessError> {
         let base = match kind {
             EstimatorKind::Paper => ekf::EstimatorSettings::paper(),
-            EstimatorKind::Stabilised => ekf::EstimatorSettings::stabilised(),
+            EstimatorKind::Stabilised | EstimatorKind::Mhe => ekf::EstimatorSettings::stabilised(),
+            EstimatorKind::Constrained => ekf::EstimatorSettings {
+                bound_enforcement: ekf::BoundEnforcement::Project,
+                ..ekf::EstimatorSettings::stabilised()
+            },
         };
         let mut table: toml::Table = toml::from_str(&base.to_toml_string()).expect("settings round-trip");
         if noise_std > 0.0 {
             table.insert("sigma_r".into(), toml::Value::Float(noise_std));
         }
         for (k, v) in overrides {
+            if k == "mhe" {
+                if kind == EstimatorKind::Mhe {
+                    continue;
+                }
+                return Err(HarnessError::setting(
+                    format!("{field}.settings.mhe"),
+                    v.to_string(),
+                    format!("only with kind = \"mhe\" (this block has kind = \"{}\")", kind.as_str()),
+                ));
+            }
             if !table.contains_key(k) {
                 let known: Vec<&str> = table.keys().map(String::as_str).collect();
                 return Err(HarnessError::setting(
@@ -121,29 +146,124 @@ impl EkfEstimator {
         Ok(s)
     }
 
+    /// The window settings of kind `mhe`: the table `overrides.mhe`
+    /// (fields of `ekf::MheSettings`, missing ones from its defaults),
+    /// validated; `None` for the other kinds.
+    pub fn mhe_settings(
+        kind: EstimatorKind,
+        overrides: &toml::Table,
+        field: &str,
+    ) -> Result<Option<ekf::MheSettings>, HarnessError> {
+        if kind != EstimatorKind::Mhe {
+            return Ok(None);
+        }
+        let mut table: toml::Table =
+            toml::from_str(&ekf::MheSettings::default().to_toml_string()).expect("settings round-trip");
+        match overrides.get("mhe") {
+            None => {}
+            Some(toml::Value::Table(t)) => {
+                for (k, v) in t {
+                    if !table.contains_key(k) {
+                        let known: Vec<&str> = table.keys().map(String::as_str).collect();
+                        return Err(HarnessError::setting(
+                            format!("{field}.settings.mhe.{k}"),
+                            v.to_string(),
+                            format!("a field of ekf::MheSettings: {}", known.join(", ")),
+                        ));
+                    }
+                    table.insert(k.clone(), v.clone());
+                }
+            }
+            Some(v) => {
+                return Err(HarnessError::setting(
+                    format!("{field}.settings.mhe"),
+                    v.to_string(),
+                    "a table of ekf::MheSettings fields, e.g. { window = 10 }",
+                ));
+            }
+        }
+        let s: ekf::MheSettings =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| HarnessError::Estimator {
+                    name: field.to_owned(),
+                    reason: format!("settings.mhe: {}", e.to_string().trim()),
+                })?;
+        s.validate().map_err(|e| match e {
+            ekf::EkfError::BadSetting { name, value, reason } => {
+                HarnessError::setting(format!("{field}.settings.{name}"), value, reason)
+            }
+            other => HarnessError::from(other),
+        })?;
+        Ok(Some(s))
+    }
+
     /// Builds the estimator on `rotor` (its own k_s, μ are not used).
     pub fn new(rotor: &rotor_model::Rotor, settings: ekf::EstimatorSettings) -> Result<Self, HarnessError> {
-        let inner = ekf::ContactForceEstimator::new(rotor, settings, ekf::StructuredFaer::default())?;
+        Self::with_mhe(rotor, settings, None)
+    }
+
+    /// Builds the estimator on `rotor`: the moving-horizon estimator with
+    /// `settings` as its arrival EKF if `mhe` is given, else the EKF.
+    pub fn with_mhe(
+        rotor: &rotor_model::Rotor,
+        settings: ekf::EstimatorSettings,
+        mhe: Option<ekf::MheSettings>,
+    ) -> Result<Self, HarnessError> {
+        let inner = match mhe {
+            None => Inner::Ekf(Box::new(ekf::ContactForceEstimator::new(
+                rotor,
+                settings,
+                ekf::StructuredFaer::default(),
+            )?)),
+            Some(m) => Inner::Mhe(Box::new(ekf::MovingHorizonEstimator::new(rotor, settings, m)?)),
+        };
         Ok(Self { inner })
     }
 
     /// The measurement channels the estimator expects, e.g. `y2, x2, y8, x8`.
     pub fn channels(&self) -> &[String] {
-        self.inner.channels()
+        match &self.inner {
+            Inner::Ekf(e) => e.channels(),
+            Inner::Mhe(e) => e.channels(),
+        }
+    }
+
+    /// The moving-horizon estimator's counters (kind `mhe` only).
+    pub fn mhe_stats(&self) -> Option<ekf::MheStats> {
+        match &self.inner {
+            Inner::Ekf(_) => None,
+            Inner::Mhe(e) => Some(e.stats()),
+        }
+    }
+}
+
+fn outcome(status: ekf::StepStatus) -> StepOutcome {
+    match status {
+        ekf::StepStatus::Updated { .. } | ekf::StepStatus::Predicted => StepOutcome::Updated,
+        ekf::StepStatus::MeasurementSkipped { .. } => StepOutcome::Skipped,
+        ekf::StepStatus::Diverged(d) => StepOutcome::Diverged(format!("{d:?}")),
     }
 }
 
 impl Estimator for EkfEstimator {
     fn step(&mut self, _t: f64, z: &[f64]) -> Result<StepOutcome, HarnessError> {
-        Ok(match self.inner.step(z)? {
-            ekf::StepStatus::Updated { .. } | ekf::StepStatus::Predicted => StepOutcome::Updated,
-            ekf::StepStatus::MeasurementSkipped { .. } => StepOutcome::Skipped,
-            ekf::StepStatus::Diverged(d) => StepOutcome::Diverged(format!("{d:?}")),
-        })
+        let status = match &mut self.inner {
+            Inner::Ekf(e) => e.step(z)?,
+            Inner::Mhe(e) => e.step(z)?,
+        };
+        Ok(outcome(status))
+    }
+
+    fn solver_fallbacks(&self) -> Option<u64> {
+        self.mhe_stats().map(|s| s.fallbacks)
     }
 
     fn estimate(&self) -> Estimate {
-        let c = self.inner.contact_estimates()[0];
+        let c = match &self.inner {
+            Inner::Ekf(e) => e.contact_estimates()[0],
+            Inner::Mhe(e) => e.contact_estimates()[0],
+        };
         Estimate {
             fc_y: c.fy,
             fc_x: c.fx,
@@ -225,5 +345,57 @@ mod tests {
         o.insert("substepz".into(), toml::Value::Integer(4));
         let e = EkfEstimator::settings(EstimatorKind::Paper, &o, 1e-6, 1e-3, "estimator[0]").unwrap_err();
         assert!(e.to_string().contains("`estimator[0].settings.substepz` = 4"), "{e}");
+    }
+
+    #[test]
+    fn constrained_and_mhe_kinds_build_their_settings() {
+        let none = toml::Table::new();
+        let c = EkfEstimator::settings(EstimatorKind::Constrained, &none, 1e-6, 1e-3, "e").unwrap();
+        assert_eq!(
+            c,
+            ekf::EstimatorSettings {
+                bound_enforcement: ekf::BoundEnforcement::Project,
+                ..ekf::EstimatorSettings::stabilised()
+            }
+        );
+        assert_eq!(
+            EkfEstimator::mhe_settings(EstimatorKind::Constrained, &none, "e").unwrap(),
+            None
+        );
+        let o: toml::Table = toml::from_str("substeps = 10\nmhe = { window = 20, sigma_law = 50.0 }\n").unwrap();
+        let s = EkfEstimator::settings(EstimatorKind::Mhe, &o, 1e-6, 1e-3, "e").unwrap();
+        assert_eq!(s.substeps, 10);
+        let m = EkfEstimator::mhe_settings(EstimatorKind::Mhe, &o, "e")
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            m,
+            ekf::MheSettings {
+                window: 20,
+                sigma_law: 50.0,
+                ..ekf::MheSettings::default()
+            }
+        );
+        let bad = |text: &str, kind: EstimatorKind| {
+            let o: toml::Table = toml::from_str(text).unwrap();
+            EkfEstimator::settings(kind, &o, 1e-6, 1e-3, "estimator[2]")
+                .and_then(|_| EkfEstimator::mhe_settings(kind, &o, "estimator[2]"))
+                .unwrap_err()
+                .to_string()
+        };
+        let e = bad("mhe = { windw = 20 }\n", EstimatorKind::Mhe);
+        assert!(
+            e.contains("`estimator[2].settings.mhe.windw` = 20") && e.contains("window"),
+            "{e}"
+        );
+        let e = bad("mhe = { window = 0 }\n", EstimatorKind::Mhe);
+        assert!(
+            e.contains("`estimator[2].settings.mhe.window` = 0") && e.contains("1 ..= 200"),
+            "{e}"
+        );
+        let e = bad("mhe = 3\n", EstimatorKind::Mhe);
+        assert!(e.contains("`estimator[2].settings.mhe` = 3"), "{e}");
+        let e = bad("mhe = { window = 5 }\n", EstimatorKind::Stabilised);
+        assert!(e.contains("only with kind = \"mhe\""), "{e}");
     }
 }

@@ -76,6 +76,10 @@ pub struct EstimatorSummary {
     pub divergence: Option<String>,
     /// Steps whose measurement was skipped (not finite).
     pub skipped_updates: u64,
+    /// Steps whose optimiser failed, so that the estimate is the fallback
+    /// filter's (kind `mhe`: clarabel status other than solved); null for
+    /// estimators without an optimiser.
+    pub solver_fallbacks: Option<u64>,
     /// Eqs. (44)–(45).
     #[serde(flatten)]
     pub errors: ForceErrorSummary,
@@ -437,6 +441,7 @@ impl Session {
                     diverged_at_s: st.diverged_at,
                     divergence: st.divergence.clone(),
                     skipped_updates: st.skipped,
+                    solver_fallbacks: e.estimator.solver_fallbacks(),
                     errors: st.errors.summary(),
                 },
             );

@@ -360,7 +360,8 @@ impl Plan {
             };
             let rotor = rotor_model::Rotor::new(config)?;
             let settings = EkfEstimator::settings(spec.kind, &spec.settings, spec.noise_std, grid.step, &field)?;
-            let est = EkfEstimator::new(&rotor, settings)?;
+            let mhe = EkfEstimator::mhe_settings(spec.kind, &spec.settings, &field)?;
+            let est = EkfEstimator::with_mhe(&rotor, settings, mhe)?;
             if est.channels().len() != measurements.len() {
                 return Err(HarnessError::setting(
                     format!("{field}.measurements"),

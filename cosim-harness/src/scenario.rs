@@ -22,12 +22,14 @@
 //!
 //! [[estimator]]
 //! name = "stabilised"
-//! kind = "stabilised"       # or "paper" (ekf's two configurations)
+//! kind = "stabilised"       # or "paper", "constrained", "mhe" (see `EstimatorKind`)
 //! rotor = "rotor"           # the FMU instance whose truth it is compared with
 //! measurements = ["rotor.y2", "rotor.x2", "rotor.y8", "rotor.x8"]  # (default: these of `rotor`)
 //! noise_std = 1e-6          # σ of the Gaussian noise added to each measurement, m, ≥ 0 (default: 1e-6, Section 4)
 //! seed = 1                  # noise seed (ChaCha8) (default: 1)
 //! settings = { substeps = 10 }  # ekf::EstimatorSettings fields over the kind's values
+//!                               # (kind "mhe": also a table `mhe` of ekf::MheSettings fields,
+//!                               #  e.g. settings = { mhe = { window = 10, force_substeps = 4 } })
 //!
 //! [record]
 //! variables = ["rotor.y5", "rotor.x5"]  # (default: every output of every FMU)
@@ -143,14 +145,24 @@ pub enum EstimatorKind {
     Paper,
     /// `ekf::EstimatorSettings::stabilised()`: the project's estimator.
     Stabilised,
+    /// `stabilised` with `bound_enforcement = "project"`: the P-metric
+    /// projection of k_s, μ onto their bounds (ekf's constrained EKF,
+    /// issue 7) instead of the clamp.
+    Constrained,
+    /// `ekf::MovingHorizonEstimator` (issue 7): the window QP with contact
+    /// forces as decision variables, on a `stabilised` arrival EKF; the
+    /// window's settings in `settings.mhe` (`ekf::MheSettings`).
+    Mhe,
 }
 
 impl EstimatorKind {
-    /// "paper" or "stabilised".
+    /// "paper", "stabilised", "constrained" or "mhe".
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Paper => "paper",
             Self::Stabilised => "stabilised",
+            Self::Constrained => "constrained",
+            Self::Mhe => "mhe",
         }
     }
 }
@@ -335,6 +347,21 @@ impl ScenarioFile {
                 "experiment.step",
                 e.step,
                 format!("a step that gives at most {MAX_STEPS:e} steps over {span} s"),
+            ));
+        }
+        // The times t_k = start_time + k·step are doubles near
+        // max(|start_time|, |stop_time|): a step under 1e-12 of that (about
+        // 4,500 of their spacings) could make consecutive t_k equal, a step
+        // of length 0 (found by fuzzing, docs/reliability.md).
+        let scale = e.start_time.abs().max(e.stop_time.abs());
+        if e.step < 1e-12 * scale {
+            return Err(HarnessError::setting(
+                "experiment.step",
+                e.step,
+                format!(
+                    "at least 1e-12 × max(|start_time|, |stop_time|) = {:e}, so that the times resolve it",
+                    1e-12 * scale
+                ),
             ));
         }
         if self.fmus.is_empty() {
