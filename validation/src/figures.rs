@@ -345,7 +345,7 @@ pub fn regime_figure(map: &RegimeMap, mu: &[f64], k_s: &[f64], path: &Path) -> R
             .margin(10)
             .x_label_area_size(45)
             .y_label_area_size(60)
-            .build_cartesian_2d(0f64..nm as f64, 0f64..nk as f64)
+            .build_cartesian_2d(-0.5f64..nm as f64 - 0.5, -0.5f64..nk as f64 - 0.5)
             .map_err(|x| x.to_string())?;
         let mu_l = mu.to_vec();
         let ks_l = k_s.to_vec();
@@ -362,7 +362,7 @@ pub fn regime_figure(map: &RegimeMap, mu: &[f64], k_s: &[f64], path: &Path) -> R
                 let i = y.floor() as usize;
                 ks_l.get(i).map_or(String::new(), |k| format!("{k:.2}"))
             })
-            .x_desc("μ (cell centres)")
+            .x_desc("μ (labels at cell centres)")
             .y_desc("k_s (log grid)")
             .label_style(("sans-serif", 14))
             .draw()
@@ -373,7 +373,7 @@ pub fn regime_figure(map: &RegimeMap, mu: &[f64], k_s: &[f64], path: &Path) -> R
             let (_, colour) = regime_class(c);
             chart
                 .draw_series(std::iter::once(Rectangle::new(
-                    [(i, j), (i + 1.0, j + 1.0)],
+                    [(i - 0.5, j - 0.5), (i + 0.5, j + 0.5)],
                     colour.filled(),
                 )))
                 .map_err(|x| x.to_string())?;
@@ -421,16 +421,16 @@ pub fn regime_figure(map: &RegimeMap, mu: &[f64], k_s: &[f64], path: &Path) -> R
     })
 }
 
-/// Position of `v` on the cell axis of `grid` (cell centres at i + 0.5),
+/// Position of `v` on the cell axis of `grid` (cell centres at i),
 /// interpolated (log-linearly if the grid is geometric).
 fn frac_index(grid: &[f64], v: f64) -> f64 {
     if grid.len() < 2 {
-        return 0.5;
+        return 0.0;
     }
     let geometric = grid[0] > 0.0 && (grid[2.min(grid.len() - 1)] / grid[1] - grid[1] / grid[0]).abs() < 1e-9;
     let f = |x: f64| if geometric { x.ln() } else { x };
     let (a, b) = (f(grid[0]), f(grid[grid.len() - 1]));
-    0.5 + (f(v) - a) / (b - a) * (grid.len() - 1) as f64
+    (f(v) - a) / (b - a) * (grid.len() - 1) as f64
 }
 
 #[cfg(test)]
@@ -440,8 +440,9 @@ mod tests {
     #[test]
     fn cell_axis_positions() {
         let lin = [0.0, 0.5, 1.0];
-        assert!((frac_index(&lin, 0.25) - 1.0).abs() < 1e-12);
+        assert!((frac_index(&lin, 0.25) - 0.5).abs() < 1e-12);
         let geo = [0.1, 1.0, 10.0];
-        assert!((frac_index(&geo, 1.0) - 1.5).abs() < 1e-12);
+        assert!((frac_index(&geo, 1.0) - 1.0).abs() < 1e-12);
+        assert!((frac_index(&geo, 10f64.sqrt()) - 1.5).abs() < 1e-12);
     }
 }

@@ -172,6 +172,11 @@ pub struct ReportSummary {
     pub reading_wall_time_s: f64,
     /// Total wall time, s.
     pub total_wall_time_s: f64,
+    /// CPU time (user + system, all threads) of the process, s (Linux
+    /// `/proc/self/stat`, USER_HZ = 100); `None` elsewhere.
+    pub cpu_time_s: Option<f64>,
+    /// `/proc/loadavg` at the start and at the end (other work on the machine).
+    pub load_average: [Option<String>; 2],
     /// Files written, relative to the output folder.
     pub files: Vec<String>,
 }
@@ -220,9 +225,27 @@ impl Out {
     }
 }
 
+/// CPU time of this process (all threads), s, from `/proc/self/stat`.
+pub fn process_cpu_time_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which may hold spaces): state is field 3,
+    // utime 14 and stime 15, in clock ticks of USER_HZ = 100.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+fn load_average() -> Option<String> {
+    let l = std::fs::read_to_string("/proc/loadavg").ok()?;
+    Some(l.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+}
+
 /// Regenerates everything into `settings.out`.
 pub fn generate(settings: &ReportSettings) -> Result<ReportSummary, ValidationError> {
     let t_all = std::time::Instant::now();
+    let cpu0 = process_cpu_time_s();
+    let load0 = load_average();
     for sub in ["figures", "tables"] {
         let d = settings.out.join(sub);
         std::fs::create_dir_all(&d).map_err(ValidationError::io(d))?;
@@ -351,6 +374,8 @@ pub fn generate(settings: &ReportSettings) -> Result<ReportSummary, ValidationEr
         study_wall_time_s: study.wall_time_s,
         reading_wall_time_s,
         total_wall_time_s: 0.0,
+        cpu_time_s: None,
+        load_average: [load0, None],
         files: Vec::new(),
     };
     let md = markdown(
@@ -364,7 +389,19 @@ pub fn generate(settings: &ReportSettings) -> Result<ReportSummary, ValidationEr
         &grid,
     );
     summary.total_wall_time_s = t_all.elapsed().as_secs_f64();
-    let md = md.replace("@TOTAL_WALL@", &format!("{:.0}", summary.total_wall_time_s));
+    summary.cpu_time_s = process_cpu_time_s().zip(cpu0).map(|(a, b)| a - b);
+    summary.load_average[1] = load_average();
+    let timing = format!(
+        "{:.0} s wall time, {} CPU time (all threads), load average (1, 5, 15 min) {} at the start and {} at the end \
+         (other engineers' builds and tests share the machine)",
+        summary.total_wall_time_s,
+        summary.cpu_time_s.map_or("unknown".into(), |c| format!("{c:.0} s")),
+        summary.load_average[0].as_deref().unwrap_or("unknown"),
+        summary.load_average[1].as_deref().unwrap_or("unknown"),
+    );
+    let md = md
+        .replace("@TOTAL_WALL@ s", &timing)
+        .replace("@TOTAL_WALL@", &format!("{:.0}", summary.total_wall_time_s));
     out.write("REPORT.md", &md)?;
     out.files.push("report.json".into());
     summary.files = out.files.clone();
@@ -799,7 +836,7 @@ fn markdown(
     );
     let _ = writeln!(
         w,
-        "| reading | departures from the print | score | μ = 0.2 | μ = 0.5 | max |F_c| last s, μ = 0.2 / 0.5 (kN) |\n|---|---|---|---|---|---|"
+        "| reading | departures from the print | score | μ = 0.2 | μ = 0.5 | max \\|F_c\\| last s, μ = 0.2 / 0.5 (kN) |\n|---|---|---|---|---|---|"
     );
     let wh = |r: &crate::RunSummary| match (r.whirl, r.blew_up_at) {
         (_, Some(t)) => format!("blew up at {t:.2} s"),
@@ -852,7 +889,7 @@ fn markdown(
     let _ = writeln!(w, "## 3. The two scenarios through the FMU (adopted reading)\n");
     let _ = writeln!(
         w,
-        "| scenario | paper | whirl, last second | rub | dφ*/dt (rad/s) | contact share, last s | first contact (s) | last contact (s) | max d5 (mm) | max |F_c| (kN) |\n|---|---|---|---|---|---|---|---|---|---|"
+        "| scenario | paper | whirl, last second | rub | dφ*/dt (rad/s) | contact share, last s | first contact (s) | last contact (s) | max d5 (mm) | max \\|F_c\\| (kN) |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     for f in &s.scenarios {
         let _ = writeln!(
@@ -997,7 +1034,7 @@ fn markdown(
     );
     let _ = writeln!(
         w,
-        "| scenario | estimator | RMS |F̂ − F| over contact (kN) | RMS |F| over contact (kN) | relative | first-contact delay (ms) | median onset delay per contact interval (ms) | missed intervals |\n|---|---|---|---|---|---|---|---|"
+        "| scenario | estimator | RMS \\|F̂ − F\\| over contact (kN) | RMS \\|F\\| over contact (kN) | relative | first-contact delay (ms) | median onset delay per contact interval (ms) | missed intervals |\n|---|---|---|---|---|---|---|---|"
     );
     for r in &s.table2 {
         let rel = match (r.contact[0], r.contact[1]) {

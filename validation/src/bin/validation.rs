@@ -95,7 +95,14 @@ fn main() -> anyhow::Result<()> {
     }
     s.progress = !no_progress;
     let r = validation::generate(&s)?;
-    println!("wrote {}/REPORT.md in {:.0} s", out.display(), r.total_wall_time_s);
+    println!(
+        "wrote {}/REPORT.md in {:.0} s wall time, {} CPU time; load average {} at the start, {} at the end",
+        out.display(),
+        r.total_wall_time_s,
+        r.cpu_time_s.map_or("unknown".into(), |c| format!("{c:.0} s")),
+        r.load_average[0].as_deref().unwrap_or("unknown"),
+        r.load_average[1].as_deref().unwrap_or("unknown")
+    );
     for e in &r.estimators {
         if let Some(why) = &e.unavailable {
             println!("  estimator {}: unavailable ({why})", e.name);
