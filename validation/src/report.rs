@@ -1164,8 +1164,10 @@ fn markdown(
         "The FMU always runs the nominal rotor; the filter's own model is off (its block's `model`), or the noise is \
          larger, or the sensors move. Mean ± sd over seeds 1 ..= {}. Sensors at nodes 3 and 7 cannot go through the FMU \
          (it outputs the displacements of nodes 2, 5 and 8 only), so those runs, and their nodes-2-and-8 baseline, take \
-         the truth from `rotor_model::TruthIntegrator` through `ekf::scenario` (the integrator the FMU runs, with its \
-         own noise stream; cross-check below), never from the filter's model. `tables/robustness.csv`.\n",
+         the truth from `rotor_model::TruthIntegrator` through `ekf::scenario` (the integrator the FMU runs; cross-check \
+         below), never from the filter's model. Its noise is drawn like the harness's (ChaCha8 from the same seed, one \
+         N(0, σ_r) draw per channel per sample), so the nodes-2-and-8 baseline reproduces the FMU's nominal row and \
+         the nodes-3-and-7 row differs from it by the sensor positions only. `tables/robustness.csv`.\n",
         settings.robustness_seeds
     );
     let _ = writeln!(
@@ -1185,6 +1187,24 @@ fn markdown(
             pm(r.figures[3], 2),
             r.diverged_seeds
         );
+    }
+    for f in &s.scenarios {
+        let med = |v: Variant| {
+            s.robustness
+                .iter()
+                .find(|r| r.scenario == f.run_up.name && r.variant == v)
+                .and_then(|r| r.figures[0])
+                .map(|x| x.0)
+        };
+        if let (Some(a), Some(b)) = (med(Variant::Nominal), med(Variant::Sensors([2, 8]))) {
+            let _ = writeln!(
+                w,
+                "\nBaseline check, {}: median p_x of the nodes-2-and-8 run on the truth integrator {b:.6} % against \
+                 {a:.6} % through the FMU (difference {:.1e} points).",
+                f.run_up.name,
+                (a - b).abs()
+            );
+        }
     }
     for (name, d) in &s.truth_crosscheck_n {
         let scale = s

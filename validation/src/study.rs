@@ -421,8 +421,9 @@ fn scenario_facts(run_up: &RunUp, res: &crate::cosim::RunResult) -> Result<Scena
 }
 
 /// The sensors variant: truth integrator → noisy measurements at `nodes`
-/// (ekf::scenario, its own ChaCha8 noise stream) → the robustness estimator
-/// with the FMU's model. Returns the block and the truth F_cy series.
+/// (`ekf::scenario`: ChaCha8 from `seed`, one N(0, σ_r) draw per channel per
+/// sample, as the harness draws it) → the robustness estimator with the
+/// FMU's model. Returns the block and the truth F_cy series.
 fn direct_run(
     run_up: &RunUp,
     r: &ResolvedEstimator,
