@@ -68,7 +68,7 @@ fi
 log "machine"
 {
   echo "date: $(date -u '+%Y-%m-%d %H:%M UTC')"
-  echo "cpu: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores"
+  echo "cpu: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc --all) cores"
   echo "rustc: $(rustc --version)"
   echo "commit: $(git rev-parse --short HEAD)"
   echo "python: $($PY --version 2>&1)"

@@ -211,9 +211,14 @@ def main():
         w(f"| FMI overhead per communication step | | {ov * 1e6:.2f} µs | < 1 µs: {'met' if ov < 1e-6 else 'NOT met'} |")
     if fmu5:
         w(f"| FMU alone, paper 5 s at 1 ms with outputs | {fmt(fmu5)} | {5 / fmu5:.1f}× real time | |")
+    ests = []
+    log1 = out / "rotorsim_1.log"
+    if log1.exists():
+        ests = re.findall(r"^\s*estimator (\S+) \(", log1.read_text(), re.M)
     if walls:
         m = statistics.median(walls)
-        w(f"| `rotorsim run paper-forward` (FMU + both EKFs, wall, median of {len(walls)}) | {m:.2f} s | {5 / m:.1f}× real time | ≥ 20×: {'met' if 5 / m >= 20 else 'NOT met'} |")
+        w(f"| estimators in that scenario: {', '.join(ests) or '?'} | | | |")
+        w(f"| `rotorsim run paper-forward` (FMU + its estimators, wall, median of {len(walls)}) | {m:.2f} s | {5 / m:.1f}× real time | ≥ 20×: {'met' if 5 / m >= 20 else 'NOT met'} |")
     w("")
 
     # --- Mesh sweep
@@ -225,15 +230,30 @@ def main():
     w("![EKF step time against elements](ekf_step_vs_mesh.png)")
     w("")
     bes = ["dense-nalgebra", "dense-faer", "structured-faer", "sparse-faer"]
-    w("| elements | n | " + " | ".join(bes) + " | structured / dense-faer | sparse / dense-faer |")
+    w("| elements | n | " + " | ".join(bes) + " | dense-faer / structured | dense-faer / sparse |")
     w("|---:|---:|" + "---:|" * (len(bes) + 2))
     for e in (8, 16, 32, 64, 128):
         ts = [median_s(crit, "ekf_step", b, str(e)) for b in bes]
         w(f"| {e} | {8 * (e + 1) + 2} | " + " | ".join(fmt(t) for t in ts)
-          + f" | {ratio(ts[1], ts[2])} faster | {ratio(ts[1], ts[3])} faster |")
+          + f" | {ratio(ts[1], ts[2])} | {ratio(ts[1], ts[3])} |")
+    w("")
+    sizes = (8, 16, 32, 64, 128)
+    table = {b: [median_s(crit, "ekf_step", b, str(e)) for e in sizes] for b in bes}
+    cross = []
+    for i, a_ in enumerate(bes):
+        for b_ in bes[i + 1:]:
+            for k in range(len(sizes) - 1):
+                p0, p1 = table[a_][k], table[a_][k + 1]
+                q0, q1 = table[b_][k], table[b_][k + 1]
+                if None in (p0, p1, q0, q1):
+                    continue
+                if (p0 - q0) * (p1 - q1) < 0:
+                    faster = a_ if p1 < q1 else b_
+                    cross.append(f"{a_} and {b_} cross between {sizes[k]} and {sizes[k + 1]} elements ({faster} faster above)")
+    w("Crossings in this run: " + ("; ".join(cross) if cross else "none") + ".")
     w("")
     w("Goals: structured ≥ 10× dense faer at 128 elements and ≥ 3× at 8; sparse faer faster")
-    w("than dense faer at 128 (see the last two columns: \"k× faster\" means dense / other).")
+    w("than dense faer at 128 (the last two columns: above 1× means faster than dense faer).")
     w("")
     w("Sparse triangular solves with a dense n × n right-hand side (`lu_solve_n_rhs`, n = 1,034):")
     w("")
@@ -252,13 +272,13 @@ def main():
     w("sub-steps of the paper run-up, 3,000 of them in contact; valgrind reports no AVX-512,")
     w("so the fused kernel runs its AVX2 version here). Instructions executed:")
     w("")
-    w("| linear step | instructions | per sub-step | vs before |")
+    w("| linear step | instructions | per sub-step | before / this |")
     w("|---|---:|---:|---:|")
     before = callgrind_total(out / "callgrind.blocked-gemv.top.txt")
     for m, label in (("full", "full 72×72 gemv (naive)"), ("blocked-gemv", "two planes, gemv chain (before)"), ("blocked", "two planes, fused kernel (after)")):
         tot = callgrind_total(out / f"callgrind.{m}.top.txt")
         if tot:
-            w(f"| {label} | {tot:,} | {tot / 80000:,.0f} | {before / tot:.2f}× fewer |" if before else f"| {label} | {tot:,} | {tot / 80000:,.0f} | |")
+            w(f"| {label} | {tot:,} | {tot / 80000:,.0f} | {before / tot:.2f}× |" if before else f"| {label} | {tot:,} | {tot / 80000:,.0f} | |")
     w("")
     for m in ("blocked-gemv", "blocked"):
         w(f"Top functions, `{m}`:")
@@ -299,8 +319,10 @@ def main():
     w("  the cluster of overdamped modes at −1/α), not done.")
     w("- FMU: the FMI overhead per communication step is above 1 µs (the per-step work of")
     w("  `fmu-export/src`, outside this work's files, was not profiled or changed), and the")
-    w("  paper scenario with both EKFs is far from 20× real time because the EKF steps")
-    w("  dominate it.")
+    w("  paper scenario is far from 20× real time: it now runs four estimators, among them")
+    w("  the MHE, whose steps dominate it (the FMU alone runs at the rate in the table).")
+    w("- The machine was loaded during this run (load average above); the 2-thread run-ups")
+    w("  in particular compete with other jobs for the two cores.")
     w("")
     w("## Commands of this run")
     w("")
