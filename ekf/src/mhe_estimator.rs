@@ -5,14 +5,16 @@
 //! # The window problem
 //! At sample `k` the window holds the samples `s_0 = k − N … s_N = k`
 //! (shorter at the start of a run). The mechanical state `η` (no `k_s`, μ)
-//! follows the rotor's exact linear model between samples, with the contact
-//! force `f = (F_cy, F_cx)` of each plane as an input held first-order
-//! (linear) over each sample:
+//! follows the rotor's exact linear model, with the contact force
+//! `f = (F_cy, F_cx)` of each plane as an input that is piecewise linear on
+//! a grid of `S` segments per sample (`j = a S + s`, `h = t_s / S`; below,
+//! the index `a` runs over this grid and the measurements sit at
+//! `j = a S`):
 //!
 //! ```text
-//! η_{a+1} = A η_a + b_a + G_a f_a + G_b f_{a+1} + w_a        A = e^{A_c t_s}, exact ZOH/FOH (eqs. 15–16)
-//! G_a = Γ_0 − Γ_1 / t_s,  G_b = Γ_1 / t_s                   (rotor_model::discretize_polynomial, degree 1)
-//! b_a  = known inputs (unbalance, gravity) over the sample, from RotorProcess with k_s = 0
+//! η_{a+1} = A η_a + b_a + G_a f_a + G_b f_{a+1} + w_a        A = e^{A_c h}, exact for a linear force (eqs. 15–16)
+//! G_a = Γ_0 − Γ_1 / h,  G_b = Γ_1 / h                       (rotor_model::discretize_polynomial, degree 1)
+//! b_a  = known inputs (unbalance, gravity) over the segment, from RotorProcess with k_s = 0
 //! f_a  = F_N,a d_a,   d_a = (−y − Γ μ̂ x, −x + Γ μ̂ y) / d     (eq. 7 with Θ = 1, direction frozen)
 //! z_a  = C η_a + v_a                                          (eq. 31)
 //! ```
@@ -54,8 +56,8 @@
 //!
 //! (`Ξ A^i Π_b Ξᵀ` precomputed once: the model is time invariant). With
 //! `Σ = L Lᵀ`, the forces solve the dense QP `min ½ Fᵀ Ψ̃ᵀ Ψ̃ F − ỹᵀ Ψ̃ F,
-//! F ≥ 0`, `Ψ̃ = L⁻¹ Ψ_f`, `ỹ = L⁻¹ (y − ȳ)`: one variable per free force,
-//! instead of `74 (N + 1)` states. This is the exact minimiser of the full
+//! F ≥ 0`, `Ψ̃ = L⁻¹ Ψ_f`, `ỹ = L⁻¹ (y − ȳ)`: one variable per free force
+//! (at most `(N S + 1) p`), instead of `74 (N S + 1)` states. This is the exact minimiser of the full
 //! problem above (generalised least squares); `δη_0` and `w` follow by back
 //! substitution, `α = Σ⁻¹ (ỹ-residual)` and
 //!
@@ -63,9 +65,10 @@
 //! η̂_N = η̄_N(F) + A^N P_0 Σ_b Ξ_bᵀ β_b + Σ_b A^{N−b} Π_b Ξᵀ β_b,    β_b = Σ_{rows i at b} c_i α_i.
 //! ```
 //!
-//! Cost per window: `O(M n²)` for the arrival block (`M ≈ (m + p) N`
-//! rows), `O(M³)` for the Cholesky of `Σ`, and a clarabel solve with
-//! `(N + 1) p` variables.
+//! Cost per window: `O(M n²)` for the arrival block (`M ≈ m N + p N S`
+//! rows), `O(M³)` for the Cholesky of `Σ`, and a clarabel solve with up to
+//! `(N S + 1) p` variables and a dense `P` (which clarabel's sparse LDL
+//! handles poorly beyond a hundred variables: see the crate docs, Cost).
 //!
 //! # Warm start and clarabel data updates
 //! The linearisation trajectory (contact set, directions `n̄`, `d`) of the
