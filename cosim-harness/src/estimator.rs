@@ -61,6 +61,9 @@ pub enum StepOutcome {
     Updated,
     /// The measurement was not finite: predicted only.
     Skipped,
+    /// The outlier gate rejected the measurement (NIS above its threshold,
+    /// `ekf::EstimatorSettings::nis_gate_probability`): predicted only.
+    Gated,
     /// The estimator has diverged (now or earlier); the reason.
     Diverged(String),
 }
@@ -242,6 +245,7 @@ fn outcome(status: ekf::StepStatus) -> StepOutcome {
     match status {
         ekf::StepStatus::Updated { .. } | ekf::StepStatus::Predicted => StepOutcome::Updated,
         ekf::StepStatus::MeasurementSkipped { .. } => StepOutcome::Skipped,
+        ekf::StepStatus::Gated { .. } => StepOutcome::Gated,
         ekf::StepStatus::Diverged(d) => StepOutcome::Diverged(format!("{d:?}")),
     }
 }

@@ -19,6 +19,6 @@ pub use error::HarnessError;
 pub use estimator::{EkfEstimator, Estimate, Estimator, StepOutcome};
 pub use fmu::python::set_python;
 pub use fmu::{CallFailure, Fmu, Slave, Value};
-pub use master::{EstimatorSummary, FmuInfo, Outcome, RunOptions, Session, Summary};
+pub use master::{EstimatorSummary, FmuInfo, MemoryFigures, Outcome, RunOptions, Session, Summary, memory_now};
 pub use plan::{Plan, PlanOptions};
 pub use scenario::{Algorithm, Scenario, ScenarioFile};

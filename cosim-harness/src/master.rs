@@ -80,6 +80,8 @@ pub struct EstimatorSummary {
     /// filter's (kind `mhe`: clarabel status other than solved); null for
     /// estimators without an optimiser.
     pub solver_fallbacks: Option<u64>,
+    /// Steps whose measurement the NIS outlier gate rejected.
+    pub gated_updates: u64,
     /// Eqs. (44)–(45).
     #[serde(flatten)]
     pub errors: ForceErrorSummary,
@@ -137,6 +139,37 @@ pub struct Summary {
     pub analysed_rotor: Option<String>,
     /// The files written.
     pub files: Vec<String>,
+    /// Memory of the process after the first step and after the last one
+    /// (null where `/proc/self/status` cannot be read).
+    pub memory: Option<MemoryFigures>,
+}
+
+/// Resident set of the process, from `/proc/self/status` (Linux), kB.
+/// `start` is read after the first communication step (FMUs instantiated,
+/// estimators built, output files open), `end` after the last step and
+/// before the plots are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct MemoryFigures {
+    /// Peak resident set (VmHWM) after the first step, kB.
+    pub peak_rss_start_kb: u64,
+    /// Resident set (VmRSS) after the first step, kB.
+    pub rss_start_kb: u64,
+    /// Peak resident set (VmHWM) after the last step, kB.
+    pub peak_rss_end_kb: u64,
+    /// Resident set (VmRSS) after the last step, kB.
+    pub rss_end_kb: u64,
+}
+
+/// `(VmHWM, VmRSS)` of this process in kB, if `/proc/self/status` has them.
+pub fn memory_now() -> Option<(u64, u64)> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|rest| rest.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+    };
+    Some((field("VmHWM:")?, field("VmRSS:")?))
 }
 
 /// One FMU of the run.
@@ -227,6 +260,7 @@ struct EstimatorState {
     diverged_at: Option<f64>,
     divergence: Option<String>,
     skipped: u64,
+    gated: u64,
     estimate: Estimate,
 }
 
@@ -322,6 +356,7 @@ impl Session {
                 diverged_at: None,
                 divergence: None,
                 skipped: 0,
+                gated: 0,
                 estimate: e.estimator.estimate(),
             })
             .collect();
@@ -338,7 +373,11 @@ impl Session {
         let mut outcome = Outcome::Completed;
         let mut done = 0u64;
         let mut t = grid.start;
+        let mut memory_start = None;
         loop {
+            if done == 1 {
+                memory_start = memory_now();
+            }
             // Record t (after the step that led here).
             row[0] = t;
             for (c, (_, col)) in self.plan.columns.iter().enumerate() {
@@ -401,6 +440,7 @@ impl Session {
                 match e.estimator.step(t, &st.z)? {
                     StepOutcome::Updated => {}
                     StepOutcome::Skipped => st.skipped += 1,
+                    StepOutcome::Gated => st.gated += 1,
                     StepOutcome::Diverged(why) => {
                         if st.diverged_at.is_none() {
                             st.diverged_at = Some(t);
@@ -419,6 +459,15 @@ impl Session {
             }
         }
         let wall_time_s = self.started.elapsed().as_secs_f64();
+        let memory = match (memory_start.or_else(memory_now), memory_now()) {
+            (Some((hwm0, rss0)), Some((hwm1, rss1))) => Some(MemoryFigures {
+                peak_rss_start_kb: hwm0,
+                rss_start_kb: rss0,
+                peak_rss_end_kb: hwm1,
+                rss_end_kb: rss1,
+            }),
+            _ => None,
+        };
         // Terminate the instances that can be (not after Error/Fatal).
         let failed = match &outcome {
             Outcome::Failed { instance, .. } => Some(instance.clone()),
@@ -442,6 +491,7 @@ impl Session {
                     divergence: st.divergence.clone(),
                     skipped_updates: st.skipped,
                     solver_fallbacks: e.estimator.solver_fallbacks(),
+                    gated_updates: st.gated,
                     errors: st.errors.summary(),
                 },
             );
@@ -500,6 +550,7 @@ impl Session {
                 .collect(),
             analysed_rotor: self.plan.analysis.as_ref().map(|a| a.rotor.clone()),
             files: Vec::new(),
+            memory,
         };
         dir.write("scenario.toml", self.plan.scenario.file.to_toml_string().as_bytes())?;
         let draw = self.plan.analysis.as_ref().is_some_and(|a| a.plots) && !options.no_plots;
@@ -557,16 +608,28 @@ impl Summary {
         }
         for (name, e) in &self.estimators {
             s.push_str(&format!(
-                "  estimator {name} ({}): median p_x = {} %, median p_y = {} % (eqs. 44-45); |F| > 5000 N: {} %, {} %{}\n",
+                "  estimator {name} ({}): median p_x = {} %, median p_y = {} % (eqs. 44-45); |F| > 5000 N: {} %, {} %; \
+                 {} gated, {} skipped updates{}\n",
                 e.kind,
                 f(e.errors.median_px, ""),
                 f(e.errors.median_py, ""),
                 f(e.errors.median_px_5000, ""),
                 f(e.errors.median_py_5000, ""),
+                e.gated_updates,
+                e.skipped_updates,
                 match e.diverged_at_s {
                     Some(t) => format!("; DIVERGED at t = {t} s"),
                     None => String::new(),
                 }
+            ));
+        }
+        if let Some(m) = &self.memory {
+            s.push_str(&format!(
+                "  memory: peak RSS {:.1} MB after the first step, {:.1} MB at the end (RSS {:.1} -> {:.1} MB)\n",
+                m.peak_rss_start_kb as f64 / 1024.0,
+                m.peak_rss_end_kb as f64 / 1024.0,
+                m.rss_start_kb as f64 / 1024.0,
+                m.rss_end_kb as f64 / 1024.0
             ));
         }
         s.push_str(&format!("  results: {}\n", out.display()));

@@ -96,6 +96,7 @@ impl<B: Backend> ContactForceEstimator<B> {
         };
         let measurement = SelectionMeasurement::new(n, indices);
         let mut filter = Ekf::new(process, measurement, setup, backend)?;
+        filter.set_nis_gate(settings.nis_gate_threshold(), settings.nis_gate_max_run)?;
         let mut projection = None;
         if settings.clamp_parameters {
             let bounds: Vec<StateBound> = (0..planes)

@@ -87,6 +87,13 @@ pub enum StepStatus {
         /// Normalised innovation squared of this update.
         nis: f64,
     },
+    /// The outlier gate ([`Ekf::set_nis_gate`]) rejected the measurement:
+    /// its NIS exceeded the threshold, the update was not made and the
+    /// prediction is the estimate.
+    Gated {
+        /// Normalised innovation squared of the rejected measurement.
+        nis: f64,
+    },
     /// The measurement had a non-finite entry: the update was skipped and the
     /// prediction is the estimate.
     MeasurementSkipped {
@@ -111,6 +118,14 @@ pub struct Stats {
     /// State entries moved onto a bound by [`Ekf::set_bounds`]'s clamp.
     pub clamped_entries: u64,
 }
+
+/// An open outlier gate closes again after this many updates in a row with
+/// a NIS under its threshold ([`Ekf::set_nis_gate`]): a filter that is
+/// re-acquiring after a dropout alternates between small and large NIS for
+/// a while, and a gate closed at the first small one locks it out again
+/// (measured on the paper scenario, `ekf/tests/robustness_estimator.rs`;
+/// 10 and 30 gave the same recovery).
+pub(crate) const GATE_REARM: u64 = 10;
 
 /// Bounds `lower <= x[index] <= upper` on one state entry, enforced by
 /// clamping after each update (see [`Ekf::set_bounds`]).
@@ -164,6 +179,23 @@ pub struct Ekf<P, M, B> {
     stats: Stats,
     diverged: Option<Divergence>,
     bounds: Vec<StateBound>,
+    /// NIS above which a measurement is rejected ([`Ekf::set_nis_gate`]).
+    nis_gate: Option<f64>,
+    /// After this many measurements in a row not used (gated or not
+    /// finite), the gate lets the next one through.
+    gate_max_run: u64,
+    /// Measurements not used since the last completed update.
+    rejected_run: u64,
+    /// The gate is open (lets everything through) from the moment it let
+    /// a measurement over the threshold through until a NIS is back under it.
+    gate_open: bool,
+    /// Updates in a row with a NIS under the threshold.
+    consistent_run: u64,
+    /// Measurements rejected by the gate (kept out of [`Stats`], whose
+    /// literal the tests compare).
+    gated: u64,
+    /// Updates made because the gate had rejected `gate_max_run` in a row.
+    gate_reopened: u64,
     // Per-step results.
     innovation: DVector<f64>,
     s: DMatrix<f64>,
@@ -294,6 +326,13 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             stats: Stats::default(),
             diverged: None,
             bounds: Vec::new(),
+            nis_gate: None,
+            gate_max_run: u64::MAX,
+            rejected_run: 0,
+            gate_open: false,
+            consistent_run: 0,
+            gated: 0,
+            gate_reopened: 0,
             innovation: DVector::zeros(m),
             s: DMatrix::zeros(m, m),
             gain: DMatrix::zeros(n, m),
@@ -379,7 +418,10 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
     }
 
     /// Measurement update (eqs. 39–41, Joseph form) with measurement `z`
-    /// (length `m`). A non-finite entry in `z` skips the update.
+    /// (length `m`). A non-finite entry in `z` skips the update; with an
+    /// outlier gate set ([`Ekf::set_nis_gate`]), a measurement whose NIS
+    /// exceeds it is rejected ([`StepStatus::Gated`]): `x̂` and `P` stay
+    /// those of the prediction.
     ///
     /// # Errors
     /// [`EkfError::DimensionMismatch`] if `z` does not have length `m`, or if
@@ -400,6 +442,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         }
         if let Some((index, &value)) = z.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             self.stats.skipped_measurements += 1;
+            self.rejected_run += 1;
             return Ok(StepStatus::MeasurementSkipped { index, value });
         }
         self.measurement.predict(&self.x, &mut self.z_pred);
@@ -442,6 +485,32 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             let step = self.step;
             return Ok(self.diverge(Divergence::InnovationCovarianceNotPositiveDefinite { step, pivot, value }));
         }
+        // NIS = νᵀ S⁻¹ ν.
+        self.solve_buf.copy_from_slice(self.innovation.as_slice());
+        cholesky_solve_in_place(&self.chol, &mut self.solve_buf);
+        let nis: f64 = self.innovation.iter().zip(&self.solve_buf).map(|(a, b)| a * b).sum();
+        // The gate: `!(nis <= g)` also rejects a NIS that overflowed to inf.
+        let mut reopened = false;
+        if let Some(g) = self.nis_gate {
+            if !self.gate_open && self.rejected_run >= self.gate_max_run {
+                self.gate_open = true;
+                self.consistent_run = 0;
+                reopened = true;
+            }
+            if nis <= g {
+                self.consistent_run += 1;
+                if self.gate_open && self.consistent_run >= GATE_REARM {
+                    self.gate_open = false;
+                }
+            } else {
+                self.consistent_run = 0;
+                if !self.gate_open {
+                    self.gated += 1;
+                    self.rejected_run += 1;
+                    return Ok(StepStatus::Gated { nis });
+                }
+            }
+        }
         // K = U S⁻¹ (eq. 40), row by row.
         for i in 0..n {
             for c in 0..m {
@@ -452,10 +521,6 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 self.gain[(i, c)] = self.solve_buf[c];
             }
         }
-        // NIS = νᵀ S⁻¹ ν.
-        self.solve_buf.copy_from_slice(self.innovation.as_slice());
-        cholesky_solve_in_place(&self.chol, &mut self.solve_buf);
-        let nis: f64 = self.innovation.iter().zip(&self.solve_buf).map(|(a, b)| a * b).sum();
         // x̂ ← x̂ + K ν (eq. 39).
         self.x_next.copy_from(&self.x);
         self.x_next.gemv(1.0, &self.gain, &self.innovation, 1.0);
@@ -491,6 +556,8 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             }
         }
         self.stats.updates += 1;
+        self.rejected_run = 0;
+        self.gate_reopened += u64::from(reopened);
         self.nis = Some(nis);
         Ok(StepStatus::Updated { nis })
     }
@@ -514,6 +581,57 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         }
         self.bounds = bounds;
         Ok(())
+    }
+
+    /// The outlier gate: a measurement whose normalised innovation squared
+    /// `νᵀ S⁻¹ ν` exceeds `threshold` is not used (the update returns
+    /// [`StepStatus::Gated`] and is counted by [`Ekf::gated_updates`]).
+    /// For a consistent filter the NIS is χ²(m)-distributed, so the
+    /// threshold is a χ²(m) quantile (see
+    /// [`crate::EstimatorSettings::nis_gate_probability`]). `None` (the
+    /// default of a new filter) turns the gate off.
+    ///
+    /// Once `max_run` measurements in a row have not been used (gated, or
+    /// skipped as not finite), the gate opens: every measurement is used,
+    /// as by a filter without gate, until 10 updates in a row
+    /// have had a NIS under the threshold ([`Ekf::gate_reopened`] counts
+    /// the openings). So a filter whose prediction drifted during a
+    /// dropout, or after a real change of the system, cannot lock itself
+    /// out.
+    ///
+    /// # Errors
+    /// [`EkfError::BadSetting`] for a threshold that is not a finite
+    /// number > 0.
+    pub fn set_nis_gate(&mut self, threshold: Option<f64>, max_run: u64) -> Result<(), EkfError> {
+        if let Some(g) = threshold
+            && !(g.is_finite() && g > 0.0)
+        {
+            return Err(EkfError::BadSetting {
+                name: "NIS gate".into(),
+                value: g.to_string(),
+                reason: "a finite number > 0",
+            });
+        }
+        self.nis_gate = threshold;
+        self.gate_max_run = max_run;
+        self.gate_open = false;
+        Ok(())
+    }
+
+    /// The outlier gate's threshold, if set.
+    pub fn nis_gate(&self) -> Option<f64> {
+        self.nis_gate
+    }
+
+    /// Measurements rejected by the outlier gate so far.
+    pub fn gated_updates(&self) -> u64 {
+        self.gated
+    }
+
+    /// How often the gate opened because `max_run` measurements in a row
+    /// had not been used ([`Ekf::set_nis_gate`]).
+    pub fn gate_reopened(&self) -> u64 {
+        self.gate_reopened
     }
 
     /// Replaces the estimate `x̂` and, if given, the covariance `P` (for a

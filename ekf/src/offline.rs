@@ -167,7 +167,7 @@ impl<B: Backend> ContactForceEstimator<B> {
 
 /// The estimates as CSV: `time,status,nis`, then per plane (node `j`)
 /// `d{j},contact{j},ks{j},mu{j},Fy{j},Fx{j}` (m, 0/1, -, -, N, N). `status`
-/// is `updated`, `skipped`, `predicted` or `diverged`; `nis` is empty unless
+/// is `updated`, `gated`, `skipped`, `predicted` or `diverged`; `nis` is empty unless
 /// updated.
 pub fn estimates_to_csv(records: &[EstimateRecord]) -> String {
     let mut s = String::from("time,status,nis");
@@ -181,6 +181,7 @@ pub fn estimates_to_csv(records: &[EstimateRecord]) -> String {
     for r in records {
         let (status, nis) = match &r.status {
             StepStatus::Updated { nis } => ("updated", format!("{nis:e}")),
+            StepStatus::Gated { nis } => ("gated", format!("{nis:e}")),
             StepStatus::MeasurementSkipped { .. } => ("skipped", String::new()),
             StepStatus::Predicted => ("predicted", String::new()),
             StepStatus::Diverged(_) => ("diverged", String::new()),

@@ -98,6 +98,37 @@ pub struct EstimatorSettings {
     /// How the bounds are enforced when `clamp_parameters` is set (chosen
     /// here, issue 7) (default: clamp).
     pub bound_enforcement: BoundEnforcement,
+    /// False-alarm probability per sample of the NIS outlier gate, in
+    /// `[0, 0.5)`; 0 turns the gate off (not in the paper; chosen here,
+    /// issue 9) (default: 1e-6).
+    ///
+    /// A measurement whose normalised innovation squared `νᵀ S⁻¹ ν`
+    /// exceeds the χ²(m) quantile at `1 − p` ([`Self::nis_gate_threshold`];
+    /// m = 2 × the sensor nodes) is not used: the update is skipped, the
+    /// prediction stands and the step reports [`crate::StepStatus::Gated`].
+    /// For a consistent filter the NIS is χ²(m), so a clean record has one
+    /// false alarm in 1/p samples; p = 1e-6 with m = 4 gives 33.4 (one
+    /// false alarm in about 17 minutes at 1 kHz). Measured on the paper's
+    /// forward-whirl scenario (`ekf/tests/robustness_nis_survey.rs`): the
+    /// `stabilised` NIS has mean 1.46 and maximum 8.5 over 5 s, contact
+    /// onset included, so a legitimate onset is not gated; a 100 σ outlier
+    /// on one channel has NIS ≈ 10⁴. The `paper` configuration's S is
+    /// dominated by `H P Hᵀ` (NIS about 1e-6), so its gate never fires.
+    pub nis_gate_probability: f64,
+    /// After this many measurements in a row not used (rejected by the
+    /// gate or not finite), the gate opens and lets every measurement
+    /// through until the NIS is consistent again (`ekf::Ekf::set_nis_gate`),
+    /// >= 1 (chosen here, issue 9) (default: 50, i.e. 50 ms at 1 ms).
+    ///
+    /// Measured on the paper's forward whirl
+    /// (`ekf/tests/robustness_estimator.rs`): a gate that never opens
+    /// locks the filter out after a 100 ms dropout (the prediction drifts
+    /// during the gap, every later measurement looks like an outlier;
+    /// radial error 89 % 300 ms later); with 20, a sensor stuck for 200 ms
+    /// opens the gate and the filter follows the stuck value (radial
+    /// error 93 %), with 50 it stays closed (5.6 %). A burst of outliers
+    /// longer than this is let in.
+    pub nis_gate_max_run: u64,
 }
 
 impl Default for EstimatorSettings {
@@ -132,6 +163,8 @@ impl EstimatorSettings {
             ks_max: 100.0,
             mu_max: 2.0,
             bound_enforcement: BoundEnforcement::Clamp,
+            nis_gate_probability: DEFAULT_NIS_GATE_PROBABILITY,
+            nis_gate_max_run: DEFAULT_NIS_GATE_MAX_RUN,
         }
     }
 
@@ -161,7 +194,20 @@ impl EstimatorSettings {
             ks_max: 100.0,
             mu_max: 2.0,
             bound_enforcement: BoundEnforcement::Clamp,
+            nis_gate_probability: DEFAULT_NIS_GATE_PROBABILITY,
+            nis_gate_max_run: DEFAULT_NIS_GATE_MAX_RUN,
         }
+    }
+
+    /// The NIS threshold of the outlier gate: the χ²(m) quantile at
+    /// `1 − nis_gate_probability` with `m = 2 × sensor_nodes.len()`, or
+    /// `None` if the probability is 0 (gate off). Exact for the even m of
+    /// the sensor pairs: the χ²(m) survival function is then
+    /// `e^(−x/2) Σ_{k<m/2} (x/2)^k / k!`, inverted by bisection to 1e-12
+    /// relative.
+    pub fn nis_gate_threshold(&self) -> Option<f64> {
+        let p = self.nis_gate_probability;
+        (p > 0.0).then(|| chi2_quantile_even(2 * self.sensor_nodes.len(), p))
     }
 
     /// Reads settings from TOML; missing keys take the values of
@@ -244,8 +290,55 @@ impl EstimatorSettings {
                 return Err(bad(name, v.to_string(), "a finite number > 0"));
             }
         }
+        let p = self.nis_gate_probability;
+        if !(0.0..0.5).contains(&p) {
+            return Err(bad(
+                "nis_gate_probability",
+                p.to_string(),
+                "a probability in [0, 0.5) (0: gate off)",
+            ));
+        }
+        if self.nis_gate_max_run == 0 {
+            return Err(bad("nis_gate_max_run", "0".into(), "an integer >= 1"));
+        }
         Ok(())
     }
+}
+
+/// Default of [`EstimatorSettings::nis_gate_max_run`].
+pub(crate) const DEFAULT_NIS_GATE_MAX_RUN: u64 = 50;
+
+/// Default false-alarm probability of the NIS gate (see
+/// [`EstimatorSettings::nis_gate_probability`]).
+pub(crate) const DEFAULT_NIS_GATE_PROBABILITY: f64 = 1e-6;
+
+/// `x` with `P(χ²(m) > x) = p`, for even `m >= 2` and `0 < p < 0.5`.
+fn chi2_quantile_even(m: usize, p: f64) -> f64 {
+    debug_assert!(m >= 2 && m.is_multiple_of(2));
+    let survival = |x: f64| {
+        let y = x / 2.0;
+        let (mut term, mut sum) = (1.0, 1.0);
+        for k in 1..m / 2 {
+            term *= y / k as f64;
+            sum += term;
+        }
+        (-y).exp() * sum
+    };
+    // The survival function falls from 1 at 0; bracket, then bisect.
+    let (mut lo, mut hi) = (0.0, m as f64);
+    while survival(hi) > p {
+        lo = hi;
+        hi *= 2.0;
+    }
+    while hi - lo > 1e-12 * hi {
+        let mid = 0.5 * (lo + hi);
+        if survival(mid) > p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// The paper's σ_η as chosen here for [`EstimatorSettings::paper`]: the
@@ -291,6 +384,30 @@ mod tests {
         let mut s = EstimatorSettings::stabilised();
         s.p0_mu = -1.0;
         assert!(matches!(s.validate(9), Err(EkfError::BadSetting { name, .. }) if name == "p0_mu"));
+    }
+
+    #[test]
+    fn gate_threshold_is_the_chi_square_quantile() {
+        let mut s = EstimatorSettings::stabilised();
+        // χ²(4) at 1 − 1e-6: e^(−y)(1 + y) = 1e-6 with y = x/2.
+        let g = s.nis_gate_threshold().unwrap();
+        let y = g / 2.0;
+        assert!(((-y).exp() * (1.0 + y) - 1e-6).abs() <= 1e-15, "{g}");
+        assert!((g - 33.3768).abs() < 1e-3, "{g}");
+        // χ²(2) at 1 − p is −2 ln p exactly.
+        s.sensor_nodes = vec![5];
+        s.nis_gate_probability = 0.01;
+        assert!((s.nis_gate_threshold().unwrap() + 2.0 * 0.01f64.ln()).abs() <= 1e-10);
+        // Tabulated χ²(6) at 0.999: 22.458.
+        s.sensor_nodes = vec![2, 5, 8];
+        s.nis_gate_probability = 1e-3;
+        assert!((s.nis_gate_threshold().unwrap() - 22.458).abs() < 1e-3);
+        s.nis_gate_probability = 0.0;
+        assert_eq!(s.nis_gate_threshold(), None);
+        s.nis_gate_probability = 0.5;
+        assert!(matches!(s.validate(9), Err(EkfError::BadSetting { name, .. }) if name == "nis_gate_probability"));
+        s.nis_gate_probability = f64::NAN;
+        assert!(s.validate(9).is_err());
     }
 
     #[test]

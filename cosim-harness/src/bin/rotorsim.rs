@@ -13,7 +13,8 @@
 //!
 //! Exit codes: 0 completed; 1 error (bad scenario, FMU that cannot be
 //! loaded, I/O); 2 usage; 3 an FMU failed mid-run (results up to then are
-//! written); 130 interrupted by Ctrl-C (results up to then are written).
+//! written); 130 interrupted by Ctrl-C, SIGTERM or SIGHUP (results up to
+//! then are written; see `run_scenario`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -204,15 +205,20 @@ fn run_scenario(
     let plan = Plan::new(scenario, &PlanOptions { rotor_fmu })?;
     let session = plan.start()?;
 
+    // Ctrl-C, SIGTERM or SIGHUP: stop after the current step and write the
+    // results of the steps done (results.csv complete up to there, and
+    // summary.json with "outcome": "interrupted"). A second signal exits at
+    // once: then nothing is committed, the earlier results stay as they
+    // were and the rows so far are in `.results.partial.csv`.
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = Arc::clone(&stop);
-        // A second Ctrl-C exits at once.
-        let _ = ctrlc::set_handler(move || {
+        ctrlc::set_handler(move || {
             if stop.swap(true, Ordering::SeqCst) {
                 std::process::exit(130);
             }
-        });
+        })
+        .context("installing the Ctrl-C / SIGTERM handler")?;
     }
     let bar = if quiet {
         indicatif::ProgressBar::hidden()

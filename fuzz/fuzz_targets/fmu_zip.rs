@@ -1,0 +1,21 @@
+//! Fuzz target `fmu_zip`: a foreign FMU: the bytes as an `.fmu` file given to `cosim_harness::Fmu::load` (unzip, model description, binary check; no dlopen).
+//! Every input must give `Ok` or an error, never a panic or a hang. The
+//! driver, with every check it makes, is
+//! `cosim-harness/tests/parser_fuzz/mod.rs`, shared with the corpus replay
+//! test `cosim-harness/tests/parser_fuzz_replay.rs` that CI runs.
+//!
+//! ```text
+//! RUSTC_BOOTSTRAP=1 cargo fuzz run fmu_zip corpus/fmu_zip -- -max_total_time=240
+//! ```
+//! (see docs/reliability.md for the recorded runs).
+
+#![no_main]
+
+#[path = "../../cosim-harness/tests/parser_fuzz/mod.rs"]
+mod parser_fuzz;
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    if let Err(violation) = parser_fuzz::fmu_zip(data) {
+        panic!("parser promise violated: {violation}");
+    }
+});
