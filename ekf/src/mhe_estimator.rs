@@ -556,12 +556,14 @@ impl MovingHorizonEstimator {
                     }
                 }
             }
-            StepStatus::MeasurementSkipped { .. } | StepStatus::Gated { .. } | StepStatus::Predicted => {
-                self.push_sample(None);
-                self.result = None;
-            }
             StepStatus::Diverged(_) => {
                 self.history.clear();
+                self.result = None;
+            }
+            // No measurement went in (skipped, rejected by an outlier gate,
+            // or a prediction): no window, the estimate is the EKF's.
+            _ => {
+                self.push_sample(None);
                 self.result = None;
             }
         }
