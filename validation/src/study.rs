@@ -449,6 +449,17 @@ fn direct_run(
     let Ok(kind) = kind else {
         return Ok((None, fy));
     };
+    if kind == EstimatorKind::Mhe {
+        // `ekf::scenario::run_estimator` drives a `ContactForceEstimator`;
+        // building one from the `mhe` kind's settings would silently run its
+        // arrival EKF instead of the moving-horizon estimator.
+        return Err(ValidationError::RunFailed {
+            run: format!("{}-{}-nodes_{}_{}", run_up.name, r.name, nodes[0], nodes[1]),
+            reason: "the sensors variant (truth integrator direct) supports EKF kinds only, not `mhe`; \
+                     choose an EKF kind as the robustness estimator"
+                .into(),
+        });
+    }
     let overrides: toml::Table = toml::from_str(&r.settings).expect("parsed when resolved");
     let mut settings = cosim_harness::EkfEstimator::settings(kind, &overrides, SIGMA_R, SAMPLE_TIME, &r.name)?;
     settings.sensor_nodes = nodes.to_vec();
