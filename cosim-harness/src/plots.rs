@@ -65,7 +65,12 @@ impl Traces {
     }
 }
 
-fn font() -> Result<(), String> {
+/// Registers the embedded DejaVu Sans as plotters' "sans-serif" font, once
+/// per process (every plot of the workspace draws its text with it).
+///
+/// # Errors
+/// A message if the embedded font does not parse.
+pub fn register_font() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {
@@ -109,7 +114,7 @@ fn err(path: &std::path::Path) -> impl Fn(String) -> HarnessError + '_ {
 /// Draws the four PNGs into `out` (temporary names, then renamed) and
 /// returns their names. `r0` is the clearance in m.
 pub fn draw(out: &mut OutputDir, tr: &Traces, r0: f64) -> Result<Vec<String>, HarnessError> {
-    font().map_err(err(out.path()))?;
+    register_font().map_err(err(out.path()))?;
     let mut names = Vec::new();
     if tr.t.is_empty() {
         return Ok(names);

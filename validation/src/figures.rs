@@ -10,25 +10,13 @@
 //!   and over the last 100 ms with contact (one per scenario and estimator).
 
 use std::path::Path;
-use std::sync::OnceLock;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 use crate::ValidationError;
 use crate::cosim::ResultsTable;
 use crate::regime::RegimeMap;
-
-fn font() -> Result<(), String> {
-    static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
-    REGISTERED
-        .get_or_init(|| {
-            plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
-                .map_err(|_| "the embedded DejaVu Sans font is invalid".to_owned())
-        })
-        .clone()
-}
 
 const TRUTH: RGBColor = RGBColor(31, 119, 180);
 const ESTIMATE: RGBColor = RGBColor(214, 39, 40);
@@ -117,7 +105,7 @@ fn render(
     size: (u32, u32),
     draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<(), String>,
 ) -> Result<(), ValidationError> {
-    font().map_err(err(path))?;
+    cosim_harness::plots::register_font().map_err(err(path))?;
     let mut buf = vec![255u8; (size.0 * size.1 * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
