@@ -36,6 +36,11 @@ run "$PY" python/baselines/numpy_truth.py "$OUT/truth_model.json" --repeat 3 --j
 run "$PY" python/baselines/filterpy_step.py "$OUT/paper_step.json" --repeat 3000 --json "$OUT/filterpy_step.json"
 
 log "criterion benches"
+# Only this run's numbers: the report lists every bench id it finds in these groups.
+for g in truth_paper_5s_10us truth_runups_2_threads estimator_step ekf_step lu_solve_n_rhs fmi_overhead \
+    fmu_paper_5s scenario_paper_forward_5s; do
+  rm -rf "target/criterion/$g"
+done
 run cargo bench -p rotor-model --bench truth -- 'truth_paper_5s_10us|truth_runups_2_threads' 2>&1 | tee "$OUT/bench_truth.txt" | grep -E '^[a-z].*time:|time:' || true
 run cargo bench -p ekf --bench estimator -- estimator_step 2>&1 | tee "$OUT/bench_estimator.txt" | grep -E 'time:' || true
 EKF_STEP_PNG="$ROOT/docs/ekf_step_vs_mesh.png" run cargo bench -p ekf --bench step 2>&1 | tee "$OUT/bench_step.txt" | grep -E 'time:|wrote' || true
@@ -57,7 +62,7 @@ echo "target/release/rotorsim run --quiet --no-plots --out $OUT/rotorsim paper-f
 
 log "profile pass (callgrind): truth sub-steps before and after the fused kernel"
 if command -v valgrind > /dev/null; then
-  for m in blocked-gemv blocked full; do
+  for m in blocked-gemv blocked full modal; do
     run valgrind --tool=callgrind --callgrind-out-file="$OUT/callgrind.truth.$m" \
       target/release/examples/truth_profile "$m" 0.8 > "$OUT/callgrind.$m.log" 2>&1
     callgrind_annotate "$OUT/callgrind.truth.$m" > "$OUT/callgrind.$m.annotate.txt" 2> /dev/null || true

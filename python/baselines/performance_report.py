@@ -20,6 +20,15 @@ def median_s(crit, group, *ident):
     return json.loads(p.read_text())["median"]["point_estimate"] * 1e-9
 
 
+def ids(crit, group, *prefix):
+    """Bench ids present under target/criterion/<group>/<prefix…> (this run's: the script
+    removes the groups it reruns first)."""
+    d = Path(crit, group, *prefix)
+    if not d.is_dir():
+        return []
+    return sorted(x.name for x in d.iterdir() if x.is_dir() and x.name != "report")
+
+
 def fmt(t):
     if t is None:
         return "–"
@@ -57,6 +66,13 @@ def callgrind_top(path, k=6):
     return rows[:k]
 
 
+GOALS = []
+STABILISED_HOW = "(to be written)"
+TRUTH_DEFAULT = "Modal"
+SWEEP_NOTES = ""
+WHAT_IS_LEFT = "(to be written)"
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="out/performance")
@@ -84,6 +100,7 @@ def main():
     w(machine)
     w("```")
     w("")
+    goals_at = len(L)
 
     # --- EKF step
     w("## EKF step, paper rotor (74 states, 4 measurements), in contact")
@@ -97,40 +114,39 @@ def main():
     w("The naive dense path is `dense-nalgebra` (forms F and I − KH, four full n³ products).")
     w("")
     t_f = fpy["median_s"]
-    w("| configuration | back end | median | vs filterpy | vs naive dense | goal |")
-    w("|---|---|---:|---:|---:|---|")
-    w(f"| paper | filterpy 2.0.0 (numpy {fpy['numpy_version']}) | {fmt(t_f)} | 1.0× | | |")
+    backends = ids(crit, "estimator_step")
+    w("| configuration | back end | median | vs filterpy | vs naive dense |")
+    w("|---|---|---:|---:|---:|")
+    w(f"| paper | filterpy 2.0.0 (numpy {fpy['numpy_version']}) | {fmt(t_f)} | 1.0× | |")
     steps = {}
     for cfg in ("paper", "stabilised"):
         naive = median_s(crit, "estimator_step", "dense-nalgebra", cfg)
-        for be in ("structured-faer", "dense-faer", "dense-nalgebra"):
+        for be in backends:
             t = median_s(crit, "estimator_step", be, cfg)
             steps[(cfg, be)] = t
-            goal = ""
-            if cfg == "paper" and be == "structured-faer" and t:
-                goal = (
-                    f"≥20× filterpy: {'met' if t_f / t >= 20 else 'NOT met'}; "
-                    f"≥5× naive: {'met' if naive and naive / t >= 5 else 'NOT met'}; "
-                    f"≤5 µs: {'met' if t <= 5e-6 else 'NOT met'}"
-                )
-            w(f"| {cfg} | {be} | {fmt(t)} | {ratio(t_f, t)} | {ratio(naive, t)} | {goal} |")
+            w(f"| {cfg} | {be} | {fmt(t)} | {ratio(t_f, t)} | {ratio(naive, t)} |")
     w("")
+    paper = {be: t for (cfg, be), t in steps.items() if cfg == "paper" and t}
+    best = min(paper, key=paper.get) if paper else None
+    naive = steps.get(("paper", "dense-nalgebra"))
+    if best:
+        tb = paper[best]
+        GOALS.append(("EKF paper step ≥ 20× filterpy", f"{best}: {t_f / tb:.1f}×", t_f / tb >= 20))
+        GOALS.append(("EKF paper step ≥ 5× naive dense", f"{best}: {naive / tb:.1f}×" if naive else "–",
+                      bool(naive and naive / tb >= 5)))
+        GOALS.append(("EKF paper step ≤ 5 µs (aim)", f"{best}: {fmt(tb)}", tb <= 5e-6))
     w("Stabilised (20 sub-steps of 50 µs, cubic Hermite input) against paper (one 1 ms step):")
     w("")
     w("| back end | paper | stabilised | stabilised / paper | goal ≤ 4× |")
     w("|---|---:|---:|---:|---|")
-    for be in ("structured-faer", "dense-faer", "dense-nalgebra"):
-        p, s = steps[("paper", be)], steps[("stabilised", be)]
-        r = s / p if p and s else None
-        w(f"| {be} | {fmt(p)} | {fmt(s)} | {r:.2f}× | {'met' if r and r <= 4 else 'NOT met'} |" if r else f"| {be} | – | – | – | |")
+    for be in backends:
+        p_, s_ = steps.get(("paper", be)), steps.get(("stabilised", be))
+        r = s_ / p_ if p_ and s_ else None
+        w(f"| {be} | {fmt(p_)} | {fmt(s_)} | {r:.2f}× | {'met' if r <= 4 else 'NOT met'} |" if r else f"| {be} | {fmt(p_)} | {fmt(s_)} | – | |")
+        if be == best and r:
+            GOALS.append(("EKF stabilised ≤ 4× paper (fastest paper back end)", f"{be}: {r:.2f}×", r <= 4))
     w("")
-    w("How: the sub-step Jacobians F_j = Φ + D_j E_Jᵀ differ from Φ in 4 columns, so their")
-    w("product is formed in low-rank form, Λ = Φ^N + Σ_j (Φ^{N−1−j} D_j) R_j with R_j the 4 rows")
-    w("J of the partial product, from precomputed powers of Φ (`ekf/src/rotor_process.rs`):")
-    w("O(c n² r) for c contact sub-steps instead of c dense n³ products. It equals the chain")
-    w("of products to 1e-12 of the largest entry (test")
-    w("`low_rank_product_equals_the_chain_of_products`). What remains is the dense")
-    w("F P Fᵀ of the product, the same work as the paper step, and the 20 propagations.")
+    w(STABILISED_HOW)
     w("")
 
     # --- Truth
@@ -143,17 +159,28 @@ def main():
     w("`rotor-model/benches/truth.rs`.")
     w("")
     t_np = numpy["median_s"]
-    blocked = median_s(crit, "truth_paper_5s_10us", "Blocked")
-    gemv = median_s(crit, "truth_paper_5s_10us", "BlockedGemv")
+    labels = {
+        "Full": "full 72×72 `gemv` per sub-step (naive dense)",
+        "BlockedGemv": "two 36×36 planes, nalgebra `gemv` chain",
+        "Blocked": "two 36×36 planes, fused vectorised product",
+        "Modal": "block-diagonal (modal) form, fused vectorised blocks",
+    }
+    methods = [m for m in ("Full", "BlockedGemv", "Blocked", "Modal") if m in ids(crit, "truth_paper_5s_10us")]
+    methods += [m for m in ids(crit, "truth_paper_5s_10us") if m not in methods]
     full = median_s(crit, "truth_paper_5s_10us", "Full")
-    w("| implementation | median | vs numpy | vs naive dense (full) | goal ≥ 50× numpy |")
-    w("|---|---:|---:|---:|---|")
-    w(f"| numpy {numpy['numpy_version']} / scipy {numpy['scipy_version']} loop | {fmt(t_np)} | 1.0× | | |")
-    w(f"| ours, full 72×72 `gemv` per sub-step (naive dense) | {fmt(full)} | {ratio(t_np, full)} | 1.0× | |")
-    w(f"| ours, two 36×36 planes, nalgebra `gemv` chain (before) | {fmt(gemv)} | {ratio(t_np, gemv)} | {ratio(full, gemv)} | |")
-    met = blocked and t_np / blocked >= 50
-    w(f"| ours, two planes, fused vectorised product (default, after) | {fmt(blocked)} | {ratio(t_np, blocked)} | {ratio(full, blocked)} | {'met' if met else 'NOT met'} |")
+    w("| implementation | median | vs numpy | vs naive dense (full) |")
+    w("|---|---:|---:|---:|")
+    w(f"| numpy {numpy['numpy_version']} / scipy {numpy['scipy_version']} loop | {fmt(t_np)} | 1.0× | |")
+    truth = {}
+    for m in methods:
+        t = median_s(crit, "truth_paper_5s_10us", m)
+        truth[m] = t
+        tag = " (default)" if m == TRUTH_DEFAULT else ""
+        w(f"| ours, {labels.get(m, m)}{tag} | {fmt(t)} | {ratio(t_np, t)} | {ratio(full, t)} |")
     w("")
+    td = truth.get(TRUTH_DEFAULT)
+    if td:
+        GOALS.append(("truth 5 s at 10 µs ≥ 50× numpy (default method)", f"{TRUTH_DEFAULT}: {t_np / td:.1f}×", t_np / td >= 50))
     ours, theirs = numpy["ours"], numpy["numpy"]
     w("Agreement of the numpy run with ours: the state at 0.5 s (before the first contact)")
     w(f"differs by {numpy['eta_0_5_rel_diff']:.1e} relative to its largest entry — the two")
@@ -181,6 +208,7 @@ def main():
     if runups:
         rps = 4 / runups
         w(f"| median (4 run-ups) | run-ups per second | goal ≥ 20 |\n|---:|---:|---|\n| {fmt(runups)} | {rps:.1f} | {'met' if rps >= 20 else 'NOT met'} |")
+        GOALS.append(("regime map ≥ 20 run-ups/s on 2 threads", f"{rps:.1f}/s", rps >= 20))
     w("")
 
     # --- FMU
@@ -209,8 +237,15 @@ def main():
         w(f"| 100 × (fmi2DoStep 10 µs + fmi2GetReal) | {fmt(fmu10)} | | |")
         w(f"| 100 × (advance_to + read outputs), direct | {fmt(dir10)} | | |")
         w(f"| FMI overhead per communication step | | {ov * 1e6:.2f} µs | < 1 µs: {'met' if ov < 1e-6 else 'NOT met'} |")
+        GOALS.append(("FMI overhead < 1 µs per communication step", f"{ov * 1e6:.2f} µs", ov < 1e-6))
     if fmu5:
         w(f"| FMU alone, paper 5 s at 1 ms with outputs | {fmt(fmu5)} | {5 / fmu5:.1f}× real time | |")
+    for sid in ids(crit, "scenario_paper_forward_5s"):
+        t = median_s(crit, "scenario_paper_forward_5s", sid)
+        if t:
+            w(f"| scenario 5 s in-process (`scenario_paper_forward_5s/{sid}`) | {fmt(t)} | {5 / t:.1f}× real time | |")
+            if sid == "fmu_paper_ekf":
+                GOALS.append(("paper scenario through the FMU + the paper EKF ≥ 20× real time", f"{5 / t:.1f}×", 5 / t >= 20))
     ests = []
     log1 = out / "rotorsim_1.log"
     if log1.exists():
@@ -229,16 +264,19 @@ def main():
     w("")
     w("![EKF step time against elements](ekf_step_vs_mesh.png)")
     w("")
-    bes = ["dense-nalgebra", "dense-faer", "structured-faer", "sparse-faer"]
-    w("| elements | n | " + " | ".join(bes) + " | dense-faer / structured | dense-faer / sparse |")
-    w("|---:|---:|" + "---:|" * (len(bes) + 2))
-    for e in (8, 16, 32, 64, 128):
-        ts = [median_s(crit, "ekf_step", b, str(e)) for b in bes]
-        w(f"| {e} | {8 * (e + 1) + 2} | " + " | ".join(fmt(t) for t in ts)
-          + f" | {ratio(ts[1], ts[2])} | {ratio(ts[1], ts[3])} |")
-    w("")
+    order = ["dense-nalgebra", "dense-faer", "structured-faer", "sparse-faer"]
+    found = ids(crit, "ekf_step")
+    bes = [x for x in order if x in found] + [x for x in found if x not in order]
+    w("| elements | n | " + " | ".join(bes) + " | " + " | ".join(f"dense-faer / {b}" for b in bes if b != "dense-faer") + " |")
+    w("|---:|---:|" + "---:|" * (2 * len(bes) - 1))
     sizes = (8, 16, 32, 64, 128)
     table = {b: [median_s(crit, "ekf_step", b, str(e)) for e in sizes] for b in bes}
+    for k, e in enumerate(sizes):
+        ts = [table[b][k] for b in bes]
+        df = table.get("dense-faer", [None] * 5)[k]
+        w(f"| {e} | {8 * (e + 1) + 2} | " + " | ".join(fmt(t) for t in ts) + " | "
+          + " | ".join(ratio(df, table[b][k]) for b in bes if b != "dense-faer") + " |")
+    w("")
     cross = []
     for i, a_ in enumerate(bes):
         for b_ in bes[i + 1:]:
@@ -252,15 +290,25 @@ def main():
                     cross.append(f"{a_} and {b_} cross between {sizes[k]} and {sizes[k + 1]} elements ({faster} faster above)")
     w("Crossings in this run: " + ("; ".join(cross) if cross else "none") + ".")
     w("")
-    w("Goals: structured ≥ 10× dense faer at 128 elements and ≥ 3× at 8; sparse faer faster")
-    w("than dense faer at 128 (the last two columns: above 1× means faster than dense faer).")
+    df = table.get("dense-faer")
+    structured = [b for b in bes if b not in ("dense-nalgebra", "dense-faer", "sparse-faer")]
+    if df and structured:
+        for k, e, need in ((4, 128, 10), (0, 8, 3)):
+            cand = [(df[k] / table[b][k], b) for b in structured if table[b][k] and df[k]]
+            if cand:
+                r, b = max(cand)
+                GOALS.append((f"structured/modal back end ≥ {need}× dense faer at {e} elements", f"{b}: {r:.1f}×", r >= need))
+    if df and "sparse-faer" in table and table["sparse-faer"][4] and df[4]:
+        r = df[4] / table["sparse-faer"][4]
+        GOALS.append(("sparse faer faster than dense faer at 128 elements", f"{r:.1f}×", r > 1))
+    w(SWEEP_NOTES)
     w("")
     w("Sparse triangular solves with a dense n × n right-hand side (`lu_solve_n_rhs`, n = 1,034):")
     w("")
     w("| solver | median | vs dense LU |")
     w("|---|---:|---:|")
     dlu = median_s(crit, "lu_solve_n_rhs", "dense-lu", "128")
-    for k in ("sparse-simplicial", "sparse-supernodal", "dense-lu"):
+    for k in ids(crit, "lu_solve_n_rhs"):
         t = median_s(crit, "lu_solve_n_rhs", k, "128")
         w(f"| {k} | {fmt(t)} | {ratio(dlu, t)} |")
     w("")
@@ -275,17 +323,26 @@ def main():
     w("| linear step | instructions | per sub-step | before / this |")
     w("|---|---:|---:|---:|")
     before = callgrind_total(out / "callgrind.blocked-gemv.top.txt")
-    for m, label in (("full", "full 72×72 gemv (naive)"), ("blocked-gemv", "two planes, gemv chain (before)"), ("blocked", "two planes, fused kernel (after)")):
+    cg_labels = (
+        ("full", "full 72×72 gemv (naive)"),
+        ("blocked-gemv", "two planes, gemv chain (session 2 before)"),
+        ("blocked", "two planes, fused kernel (session 2 after)"),
+        ("modal", "block-diagonal modal form (this session)"),
+    )
+    for m, label in cg_labels:
         tot = callgrind_total(out / f"callgrind.{m}.top.txt")
         if tot:
             w(f"| {label} | {tot:,} | {tot / 80000:,.0f} | {before / tot:.2f}× |" if before else f"| {label} | {tot:,} | {tot / 80000:,.0f} | |")
     w("")
-    for m in ("blocked-gemv", "blocked"):
+    for m in ("blocked", "modal"):
+        top = callgrind_top(out / f"callgrind.{m}.top.txt")
+        if not top:
+            continue
         w(f"Top functions, `{m}`:")
         w("")
         w("| share | function |")
         w("|---:|---|")
-        for share, name in callgrind_top(out / f"callgrind.{m}.top.txt"):
+        for share, name in top:
             w(f"| {share} % | `{name}` |")
         w("")
     w("Found and fixed: (1) the products ran on nalgebra's scalar `gemv`, compiled for the")
@@ -297,33 +354,9 @@ def main():
     w("is left after the kernel: `exp`/`expm1` of the speed profile, `sin_cos` of the")
     w("unbalance, `atan2` of the whirl angle, each once or twice per sub-step.")
     w("")
-    w("## Goals not met, and what is left")
+    w("## What is left")
     w("")
-    w("Stated plainly (the tables above say met / NOT met for each goal of this run):")
-    w("")
-    w("- EKF step ≤ 5 µs, ≥ 20× filterpy, ≥ 5× naive dense: not reached. The structured")
-    w("  back end now runs `F₀ P F₀ᵀ` on the blocks of `F₀` (the two bending planes and the")
-    w("  parameters: `2 n Σ b²` flops instead of `3 n³`, `ekf/src/backend/structured.rs`),")
-    w("  but that is still O(n³) in physical coordinates. The floor of one n × n sweep")
-    w("  needs the filter to run in modal (block-diagonal) coordinates, where the predict is")
-    w("  O(n² b); that changes the filter's state coordinates, its measurement matrix (no")
-    w("  longer a selection) and the estimator, outside this work's files; not attempted.")
-    w("- Structured ≥ 10× dense faer at 128 elements and O(n²) predict: see the sweep")
-    w("  table; the predict is O(n Σ b²), not O(n²), for the same reason.")
-    w("- Sparse faer against dense faer at 128: see the sweep table. Investigated here only")
-    w("  as far as the `lu_solve_n_rhs` group goes (simplicial against supernodal factors")
-    w("  against a dense LU of the same L); banded storage and other orderings were not")
-    w("  tried.")
-    w("- Truth ≥ 50× numpy and ≥ 20 run-ups/s: the fused kernel is about 2× the previous")
-    w("  blocked step (same numbers bit for bit); not enough. The next step is the")
-    w("  real-Schur / block-diagonal form of each plane's Φ (O(n) plus one dense block for")
-    w("  the cluster of overdamped modes at −1/α), not done.")
-    w("- FMU: the FMI overhead per communication step is above 1 µs (the per-step work of")
-    w("  `fmu-export/src`, outside this work's files, was not profiled or changed), and the")
-    w("  paper scenario is far from 20× real time: its two EKFs dominate it (5,000 steps of")
-    w("  the `stabilised` step, 20 sub-steps each; the FMU alone runs at the rate in the table).")
-    w("- The machine was loaded during this run (load average above); the 2-thread run-ups")
-    w("  in particular compete with other jobs for the two cores.")
+    w(WHAT_IS_LEFT)
     w("")
     w("## Commands of this run")
     w("")
@@ -331,6 +364,10 @@ def main():
     w(commands)
     w("```")
     w("")
+    summary = ["## Goals of issue 8 in this run", "", "| goal | measured | |", "|---|---:|---|"]
+    summary += [f"| {g} | {v} | {'met' if ok else '**NOT met**'} |" for g, v, ok in GOALS]
+    summary += [""]
+    L[goals_at:goals_at] = summary
     Path(a.doc).write_text("\n".join(L) + "\n")
     print(f"wrote {a.doc}")
 
