@@ -288,6 +288,16 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 }
                 (n, columns.len())
             }
+            JacobianStructure::BlockLowRank { base, rank } => {
+                if base.dim() != n {
+                    return Err(EkfError::DimensionMismatch {
+                        what: "block-diagonal Jacobian base",
+                        expected: (n, n),
+                        got: (base.dim(), base.dim()),
+                    });
+                }
+                (n, 2 * rank)
+            }
         };
         let measurement_structure = measurement.structure();
         if let MeasurementStructure::Selection(indices) = &measurement_structure {
@@ -396,6 +406,10 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             JacobianStructure::SparseImplicit { step, columns } => Jacobian::SparseImplicit {
                 step,
                 columns,
+                values: &self.jac_values,
+            },
+            JacobianStructure::BlockLowRank { base, .. } => Jacobian::BlockLowRank {
+                base,
                 values: &self.jac_values,
             },
         };

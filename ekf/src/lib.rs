@@ -19,7 +19,8 @@ mod settings;
 mod validate;
 
 pub use backend::{
-    Backend, DenseBackend, ImplicitStep, Jacobian, LuKind, Observation, SparseBackend, StructuredBackend,
+    Backend, BlockDiagonalMatrix, DenseBackend, ImplicitStep, Jacobian, LuKind, ModalBackend, Observation,
+    SparseBackend, StructuredBackend,
 };
 pub use constrained::{CovarianceCorrection, ParameterProjection, ProjectionOutcome, ProjectionStats};
 pub use error::EkfError;
@@ -33,7 +34,7 @@ pub use model::{
 };
 pub use offline::{EstimateRecord, MeasurementRecord, estimates_to_csv, parse_measurements};
 pub use rotor_process::RotorProcess;
-pub use settings::{BoundEnforcement, EstimatorSettings, InputHold, PAPER_SIGMA_ETA};
+pub use settings::{BoundEnforcement, Coordinates, EstimatorSettings, InputHold, PAPER_SIGMA_ETA};
 pub use validate::{PSD_FACTOR, SYMMETRY_RTOL, diagonal_covariance, isotropic_covariance};
 
 /// Dense back end on nalgebra's products: the literal reference.

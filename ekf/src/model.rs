@@ -37,6 +37,17 @@ pub enum JacobianStructure {
         /// The columns in which `ΔF_k` may be non-zero.
         columns: Vec<usize>,
     },
+    /// `F_k = Λ + L_k R_kᵀ` with a constant block-diagonal `Λ` (the modal
+    /// transition, [`crate::BlockDiagonalMatrix`]) and a correction of rank at
+    /// most `rank`. Every step the model fills the `n × 2 rank` matrix
+    /// `[L_k | R_k]`; pairs it leaves zero cost nothing in
+    /// [`crate::ModalBackend`]. Other back ends assemble the dense `F_k`.
+    BlockLowRank {
+        /// The block-diagonal part `Λ`.
+        base: std::sync::Arc<crate::BlockDiagonalMatrix>,
+        /// The largest rank `r` of the correction.
+        rank: usize,
+    },
 }
 
 /// How the Jacobian `H_k = ∂h/∂x` of a measurement model is given. Declared
@@ -76,7 +87,8 @@ pub trait ProcessModel {
     /// zeroed before the call and is `n × n` for
     /// [`JacobianStructure::Dense`], or `n × r` (the non-zero columns of
     /// `ΔF_k`) for [`JacobianStructure::BasePlusColumns`] and
-    /// [`JacobianStructure::SparseImplicit`].
+    /// [`JacobianStructure::SparseImplicit`], or `n × 2r` (`[L | R]`) for
+    /// [`JacobianStructure::BlockLowRank`].
     fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>);
 }
 

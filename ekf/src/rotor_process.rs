@@ -538,6 +538,13 @@ mod tests {
                 }
                 j
             }
+            JacobianStructure::BlockLowRank { base, rank } => {
+                let mut v = DMatrix::zeros(n, 2 * rank);
+                process.jacobian(k, x, &mut v);
+                let mut j = DMatrix::zeros(n, n);
+                crate::backend::assemble_block_low_rank(&base, &v, &mut j);
+                j
+            }
             JacobianStructure::SparseImplicit { .. } => unreachable!("RotorProcess declares no sparse step"),
         }
     }

@@ -21,6 +21,23 @@ pub enum InputHold {
     CubicHermite,
 }
 
+/// The coordinates the filter runs in ([`EstimatorSettings::coordinates`]).
+/// Both give the same estimate up to rounding (`ekf/tests/modal_equivalence.rs`);
+/// the outputs ([`crate::ContactForceEstimator::state`], the contact
+/// estimates) are physical either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Coordinates {
+    /// `ζ = [η; k_s; μ]`: the paper's state (eq. 18).
+    Physical,
+    /// `ζ_m = [z; k_s; μ]` with `η = T z` and `T` the real block
+    /// diagonalisation of `A` (`rotor_model::block_diagonalize`): the
+    /// transition is block diagonal and the contact a rank-2 correction per
+    /// plane, so the predict needs no `n × n` product
+    /// ([`crate::ModalBackend`]). `H` becomes `m` dense rows of `T`.
+    Modal,
+}
+
 /// How [`EstimatorSettings::clamp_parameters`]'s bounds on k_s and μ are
 /// enforced after each update (see `constrained.rs` for the algebra).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -129,6 +146,10 @@ pub struct EstimatorSettings {
     /// error 93 %), with 50 it stays closed (5.6 %). A burst of outliers
     /// longer than this is let in.
     pub nis_gate_max_run: u64,
+    /// The coordinates of the filter state: `"physical"` (the paper's
+    /// `[η; k_s; μ]`) or `"modal"` (`η = T z`, block-diagonal transition,
+    /// for [`crate::ModalBackend`]; issue 8) (default: physical).
+    pub coordinates: Coordinates,
 }
 
 impl Default for EstimatorSettings {
@@ -165,6 +186,7 @@ impl EstimatorSettings {
             bound_enforcement: BoundEnforcement::Clamp,
             nis_gate_probability: DEFAULT_NIS_GATE_PROBABILITY,
             nis_gate_max_run: DEFAULT_NIS_GATE_MAX_RUN,
+            coordinates: Coordinates::Physical,
         }
     }
 
@@ -196,6 +218,7 @@ impl EstimatorSettings {
             bound_enforcement: BoundEnforcement::Clamp,
             nis_gate_probability: DEFAULT_NIS_GATE_PROBABILITY,
             nis_gate_max_run: DEFAULT_NIS_GATE_MAX_RUN,
+            coordinates: Coordinates::Physical,
         }
     }
 
@@ -422,5 +445,11 @@ mod tests {
         ));
         let paper = EstimatorSettings::paper();
         assert_eq!(EstimatorSettings::from_toml_str(&paper.to_toml_string()), Ok(paper));
+        let modal = EstimatorSettings::from_toml_str("coordinates = \"modal\"\n").unwrap();
+        assert_eq!(modal.coordinates, Coordinates::Modal);
+        match EstimatorSettings::from_toml_str("coordinates = \"eigen\"\n") {
+            Err(EkfError::Toml(msg)) => assert!(msg.contains("coordinates") && msg.contains("modal"), "{msg}"),
+            other => panic!("{other:?}"),
+        }
     }
 }

@@ -5,7 +5,7 @@ use std::marker::PhantomData;
 
 use nalgebra::DMatrix;
 
-use super::{Backend, Jacobian, Observation};
+use super::{Backend, Jacobian, Observation, assemble_block_low_rank};
 use crate::linalg::{DenseKernels, Op};
 use crate::validate::symmetrise_in_place;
 
@@ -79,6 +79,10 @@ impl<K: DenseKernels> Backend for DenseBackend<K> {
                     let mut dst = self.f.column_mut(col);
                     dst += values.column(c);
                 }
+                &self.f
+            }
+            Jacobian::BlockLowRank { base, values } => {
+                assemble_block_low_rank(base, values, &mut self.f);
                 &self.f
             }
             Jacobian::SparseImplicit { .. } => unreachable!("densified above"),

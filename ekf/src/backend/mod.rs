@@ -14,16 +14,19 @@
 //! | [`DenseBackend`] | forms `F`; two full products, `4 n³` flops | forms `I - K H`; two full products, `4 n³` flops |
 //! | [`StructuredBackend`] | `F₀ P` plus rank-`r` terms, lower half of `(F P) Fᵀ`: `3 n³` flops (faer), never forms `F` | `P + K Vᵀ + V Kᵀ`, lower half: `2 n² m` flops, never forms `K H` |
 //!
+//! | [`ModalBackend`] | for [`Jacobian::BlockLowRank`] `F = Λ + L Rᵀ`: `Λ P Λᵀ` on the blocks (two sweeps of `O(n² b̄)`), rank-`2r` terms `O(n² r)`, lower half | as the structured one (`H` dense in modal coordinates: `U = P Hᵀ`) |
 //! | [`SparseBackend`] | for [`Jacobian::SparseImplicit`]: sparse `R P`, LU solves `L⁻¹ (·)` with `n` right-hand sides, twice; never forms `Φ` | as the structured one |
 //!
 //! The sparse back end's Jacobian is the implicit step of `E η̇ = Ã η`
 //! ([`ImplicitStep`]); the other back ends take its dense `Φ`.
 
 mod dense;
+mod modal;
 mod sparse;
 mod structured;
 
 pub use dense::DenseBackend;
+pub use modal::{BlockDiagonalMatrix, ModalBackend};
 pub use sparse::{ImplicitStep, LuKind, SparseBackend};
 pub use structured::StructuredBackend;
 
@@ -53,6 +56,27 @@ pub enum Jacobian<'a> {
         /// The correction's non-zero columns (`n × r`).
         values: &'a DMatrix<f64>,
     },
+    /// `F = base + L Rᵀ` with a block-diagonal `base` (the modal transition
+    /// `Λ`) and `values = [L | R]` (`n × 2r`: `L` the first `r` columns, `R`
+    /// the last `r`). A pair whose `L` or `R` column is zero is skipped by
+    /// [`ModalBackend`]; other back ends assemble the dense `F`.
+    BlockLowRank {
+        /// The block-diagonal part `Λ`.
+        base: &'a BlockDiagonalMatrix,
+        /// `[L | R]`, `n × 2r`.
+        values: &'a DMatrix<f64>,
+    },
+}
+
+/// `out ← base + L Rᵀ` (the dense `F` of [`Jacobian::BlockLowRank`]),
+/// `O(n² r)`.
+pub(crate) fn assemble_block_low_rank(base: &BlockDiagonalMatrix, values: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+    let r = values.ncols() / 2;
+    out.fill(0.0);
+    for (s, b) in base.blocks() {
+        out.view_mut((s, s), b.shape()).copy_from(b);
+    }
+    out.gemm(1.0, &values.columns(0, r), &values.columns(r, r).transpose(), 1.0);
 }
 
 impl<'a> Jacobian<'a> {

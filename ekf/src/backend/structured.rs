@@ -37,7 +37,7 @@ use std::marker::PhantomData;
 
 use nalgebra::DMatrix;
 
-use super::{Backend, Jacobian, Observation, gather_columns, mirror_lower};
+use super::{Backend, Jacobian, Observation, assemble_block_low_rank, gather_columns, mirror_lower};
 use crate::linalg::{DenseKernels, Op};
 
 /// Structure-exploiting back end on kernels `K` (use [`crate::Faer`] for the
@@ -46,6 +46,9 @@ use crate::linalg::{DenseKernels, Op};
 #[derive(Debug, Clone)]
 pub struct StructuredBackend<K: DenseKernels> {
     g: DMatrix<f64>,
+    /// The assembled `F` of a [`Jacobian::BlockLowRank`] (the modal back
+    /// end's Jacobian, taken here as dense).
+    f: DMatrix<f64>,
     gathered: DMatrix<f64>,
     left: DMatrix<f64>,
     right: DMatrix<f64>,
@@ -230,6 +233,7 @@ impl<K: DenseKernels> Default for StructuredBackend<K> {
     fn default() -> Self {
         Self {
             g: DMatrix::zeros(0, 0),
+            f: DMatrix::zeros(0, 0),
             gathered: DMatrix::zeros(0, 0),
             left: DMatrix::zeros(0, 0),
             right: DMatrix::zeros(0, 0),
@@ -253,6 +257,16 @@ impl<K: DenseKernels> Backend for StructuredBackend<K> {
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
         match f.densified() {
             Jacobian::SparseImplicit { .. } => unreachable!("densified above"),
+            Jacobian::BlockLowRank { base, values } => {
+                let n = p.nrows();
+                if self.f.shape() != (n, n) {
+                    self.f = DMatrix::zeros(n, n);
+                }
+                assemble_block_low_rank(base, values, &mut self.f);
+                K::gemm(&mut self.g, false, 1.0, &self.f, Op::N, p, Op::N);
+                out.copy_from(q);
+                K::gemm_lower(out, true, 1.0, &self.g, Op::N, &self.f, Op::T);
+            }
             Jacobian::Dense(f) => {
                 K::gemm(&mut self.g, false, 1.0, f, Op::N, p, Op::N);
                 out.copy_from(q);
