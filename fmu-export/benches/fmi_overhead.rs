@@ -7,8 +7,14 @@
 //!   `rotor_model::TruthIntegrator` with the outputs read directly (node
 //!   motion, contact force, whirl angle).
 //!
+//! - `fmi_overhead/direct_all_outputs_10us`: the same, computing every
+//!   output the FMU computes (all three node motions, Ω, φ, …) as the FMU's
+//!   `write_outputs` does.
+//!
 //! (fmu − direct) / 100 is the FMI cost per communication step beyond the
-//! model's own work. Both start at t = 0.7 s, in contact.
+//! model's own work; (fmu − direct_all_outputs) / 100 the cost of the FMI
+//! layer alone, beyond computing the same outputs. All start at t = 0.7 s,
+//! in contact.
 //!
 //! `fmu_paper_5s/fmu_1ms` is the FMU alone over the paper's 5 s at the
 //! 1 ms communication step, with the outputs read at every step.
@@ -87,6 +93,46 @@ fn overhead(c: &mut Criterion) {
                 j += 1;
             }
             black_box(acc)
+        })
+    });
+
+    // The same sub-steps, computing every output the FMU computes (three
+    // node motions, the contact force, Ω, φ, φ*) into a buffer, as
+    // `RotorSim::write_outputs` does: (fmu − this) / 100 is the cost of the
+    // FMI layer alone (state machine, argument checks, the variable store,
+    // the step's snapshot and finiteness check, the handle registry).
+    let mut sim = TruthIntegrator::new(&rotor, TruthSettings::default()).unwrap();
+    sim.advance_to(START);
+    let mut j = 0usize;
+    let mut buf = [0.0; 16];
+    g.bench_function("direct_all_outputs_10us", |b| {
+        b.iter(|| {
+            for _ in 0..BATCH {
+                sim.advance_to(START + (j + 1) as f64 * H);
+                let [s1, s2, m] = [2, 8, node].map(|n| sim.node_motion(n));
+                let f = sim.contact_forces()[0];
+                buf = [
+                    s1.y,
+                    s1.x,
+                    s2.y,
+                    s2.x,
+                    m.y,
+                    m.x,
+                    m.vy,
+                    m.vx,
+                    f.radial,
+                    f.fy,
+                    f.fx,
+                    f.normal,
+                    sim.omega(),
+                    sim.phi(),
+                    sim.whirl_angle(),
+                    f64::from(u8::from(f.in_contact)),
+                ];
+                black_box(&buf);
+                j += 1;
+            }
+            black_box(buf[0])
         })
     });
     g.finish();

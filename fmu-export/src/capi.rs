@@ -18,8 +18,9 @@
 
 use std::collections::HashMap;
 use std::ffi::{CStr, CString, c_char, c_int, c_void};
+use std::hash::{BuildHasherDefault, Hasher};
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::{Arc, LazyLock, Mutex, MutexGuard, PoisonError};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use crate::fmi2::sys::{self, *};
 use crate::fmi2::{Function, LogCategory, Status};
@@ -31,9 +32,35 @@ pub type RotorInstance = Instance<RotorSim>;
 
 type Cell = Arc<Mutex<RotorInstance>>;
 
-static INSTANCES: LazyLock<Mutex<HashMap<usize, Cell>>> = LazyLock::new(|| Mutex::new(HashMap::new()));
+/// The hasher of the registry. Its keys are handles from
+/// [`next_handle`], distinct multiples of 16 made by this crate, not input
+/// an attacker chooses, so SipHash's protection against chosen collisions
+/// buys nothing; a Fibonacci multiply spreads them over the table's high
+/// bits. (SipHash was a visible share of every call's cost, issue 8.)
+#[derive(Default)]
+struct HandleHasher(u64);
 
-fn registry() -> MutexGuard<'static, HashMap<usize, Cell>> {
+impl Hasher for HandleHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ u64::from(b)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+
+    fn write_usize(&mut self, h: usize) {
+        self.0 = (h as u64 ^ self.0).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+type Registry = HashMap<usize, Cell, BuildHasherDefault<HandleHasher>>;
+
+static INSTANCES: Mutex<Registry> = Mutex::new(HashMap::with_hasher(BuildHasherDefault::new()));
+
+fn registry() -> MutexGuard<'static, Registry> {
     INSTANCES.lock().unwrap_or_else(PoisonError::into_inner)
 }
 

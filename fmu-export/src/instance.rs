@@ -12,12 +12,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde::{Deserialize, Serialize};
 
-use crate::fmi2::model_description::{Causality, ScalarVariable};
+use crate::fmi2::model_description::{BaseType, Causality};
 use crate::fmi2::sys::fmi2StatusKind;
 use crate::fmi2::{Function, LogCategory, SlaveState, Status};
 use crate::simulator::{ParamError, Simulator, Value, Values};
 use crate::state_bytes;
-use crate::variables::{Var, guid, to_scalar_variable};
+use crate::variables::{Access, Var, access, guid};
 
 /// Relative tolerance within which `currentCommunicationPoint` must equal
 /// the end of the previous step: a few hundred ulps, enough for a master
@@ -154,6 +154,13 @@ pub struct Instance<S: Simulator> {
     enabled: [bool; LogCategory::ALL.len()],
     state: SlaveState,
     values: Values,
+    /// Reused by `fmi2DoStep` and `fmi2Set*` for the values they stage, so
+    /// that a step allocates nothing for them (issue 8).
+    scratch: Values,
+    /// The model at the start of the current `fmi2DoStep`, to return to if
+    /// the step is discarded; kept between steps so that its buffers are
+    /// reused.
+    before: Option<S::Snapshot>,
     sim: Option<S>,
     sim_key: Option<(Vec<Value>, u64)>,
     start_time: f64,
@@ -187,6 +194,8 @@ impl<S: Simulator> Instance<S> {
             enabled,
             state: SlaveState::Instantiated,
             values: Values::start(),
+            scratch: Values::start(),
+            before: None,
             sim: None,
             sim_key: None,
             start_time: 0.0,
@@ -407,38 +416,36 @@ impl<S: Simulator> Instance<S> {
 
     // ---- getters and setters ----------------------------------------------
 
-    fn lookup(vr: u32, ty: &str) -> Outcome<(Var, ScalarVariable)> {
+    fn lookup(vr: u32, ty: BaseType) -> Outcome<(Var, &'static Access)> {
         let v = Var::from_vr(vr).ok_or_else(|| format!("unknown value reference {vr}"))?;
-        let sv = to_scalar_variable(v);
-        let actual = match sv.ty.base_type() {
-            crate::fmi2::model_description::BaseType::Real => "Real",
-            crate::fmi2::model_description::BaseType::Integer => "Integer",
-            crate::fmi2::model_description::BaseType::Boolean => "Boolean",
-            crate::fmi2::model_description::BaseType::String => "String",
-        };
-        if actual != ty {
+        let a = access(v);
+        if a.base != ty {
             return Err(format!(
-                "value reference {vr} (`{}`) is a {actual} variable, not a {ty} one",
-                sv.name
+                "value reference {vr} (`{}`) is a {} variable, not a {} one",
+                a.spec.name,
+                base_name(a.base),
+                base_name(ty)
             ));
         }
-        Ok((v, sv))
+        Ok((v, a))
     }
 
-    fn get<T>(&mut self, f: Function, ty: &str, vrs: &[u32], out: &mut [T], conv: fn(Value) -> T) -> Status {
+    fn get<T>(&mut self, f: Function, ty: BaseType, vrs: &[u32], out: &mut [T], conv: fn(Value) -> T) -> Status {
         self.run(f, |me| {
             if out.len() != vrs.len() {
                 return Err(format!("{} value references but {} values", vrs.len(), out.len()));
             }
-            let mut vars = Vec::with_capacity(vrs.len());
+            // Check every reference before writing anything (no buffer:
+            // this runs at every communication step).
+            let mut needs_outputs = false;
             for &vr in vrs {
-                vars.push(Self::lookup(vr, ty)?.0);
+                needs_outputs |= Self::lookup(vr, ty)?.1.spec.causality == Causality::Output;
             }
-            let needs_outputs = vars.iter().any(|v| v.spec().causality == Causality::Output);
             if me.state == SlaveState::InitializationMode && needs_outputs {
                 me.refresh_initial_outputs()?;
             }
-            for (o, v) in out.iter_mut().zip(vars) {
+            for (o, &vr) in out.iter_mut().zip(vrs) {
+                let v = Var::from_vr(vr).expect("checked above");
                 *o = if v == Var::time {
                     conv(Value::Real(me.time))
                 } else {
@@ -451,7 +458,7 @@ impl<S: Simulator> Instance<S> {
 
     /// `fmi2GetReal`.
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Status {
-        self.get(Function::GetReal, "Real", vrs, out, |v| match v {
+        self.get(Function::GetReal, BaseType::Real, vrs, out, |v| match v {
             Value::Real(x) => x,
             _ => unreachable!("type checked"),
         })
@@ -459,7 +466,7 @@ impl<S: Simulator> Instance<S> {
 
     /// `fmi2GetInteger`.
     pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Status {
-        self.get(Function::GetInteger, "Integer", vrs, out, |v| match v {
+        self.get(Function::GetInteger, BaseType::Integer, vrs, out, |v| match v {
             Value::Integer(x) => x,
             _ => unreachable!("type checked"),
         })
@@ -467,7 +474,7 @@ impl<S: Simulator> Instance<S> {
 
     /// `fmi2GetBoolean`.
     pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [i32]) -> Status {
-        self.get(Function::GetBoolean, "Boolean", vrs, out, |v| match v {
+        self.get(Function::GetBoolean, BaseType::Boolean, vrs, out, |v| match v {
             Value::Boolean(x) => i32::from(x),
             _ => unreachable!("type checked"),
         })
@@ -484,15 +491,17 @@ impl<S: Simulator> Instance<S> {
         })
     }
 
-    fn set(&mut self, f: Function, ty: &str, vrs: &[u32], values: &[Value]) -> Status {
+    fn set<T: Copy>(&mut self, f: Function, ty: BaseType, vrs: &[u32], values: &[T], conv: fn(T) -> Value) -> Status {
         self.run(f, |me| {
             if values.len() != vrs.len() {
                 return Err(format!("{} value references but {} values", vrs.len(), values.len()));
             }
-            // Check everything first: a rejected call changes nothing.
-            let mut staged = me.values.clone();
+            // Check everything first: a rejected call changes nothing. The
+            // values are staged in the reused scratch store.
+            me.scratch.assign(&me.values);
             for (&vr, &x) in vrs.iter().zip(values) {
-                let (v, sv) = Self::lookup(vr, ty)?;
+                let (v, a) = Self::lookup(vr, ty)?;
+                let sv = &a.spec;
                 if matches!(sv.causality, Causality::Output | Causality::Independent) {
                     return Err(format!(
                         "`{}` has causality=\"{}\" and cannot be set",
@@ -500,7 +509,7 @@ impl<S: Simulator> Instance<S> {
                         sv.causality.as_str()
                     ));
                 }
-                if !sv.settable_in(me.state) {
+                if !a.settable_in(me.state) {
                     return Err(format!(
                         "`{}` (causality=\"{}\", variability=\"{}\") cannot be set in state `{}`",
                         sv.name,
@@ -509,35 +518,34 @@ impl<S: Simulator> Instance<S> {
                         me.state.name()
                     ));
                 }
-                staged.set(v, x);
+                me.scratch.set(v, conv(x));
             }
-            crate::simulator::check_inputs(&staged).map_err(|e| e.to_string())?;
+            crate::simulator::check_inputs(&me.scratch).map_err(|e| e.to_string())?;
             if me.state == SlaveState::StepComplete {
                 // Only tunable parameters and inputs get here; the model
                 // takes them at the next step, and checks them now.
-                crate::simulator::check_parameters(&staged).map_err(|e| e.to_string())?;
+                crate::simulator::check_parameters(&me.scratch).map_err(|e| e.to_string())?;
             }
-            me.values = staged;
+            std::mem::swap(&mut me.values, &mut me.scratch);
             Ok(Status::fmi2OK)
         })
     }
 
     /// `fmi2SetReal`.
     pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Status {
-        let v: Vec<Value> = values.iter().map(|&x| Value::Real(x)).collect();
-        self.set(Function::SetReal, "Real", vrs, &v)
+        self.set(Function::SetReal, BaseType::Real, vrs, values, Value::Real)
     }
 
     /// `fmi2SetInteger`.
     pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Status {
-        let v: Vec<Value> = values.iter().map(|&x| Value::Integer(x)).collect();
-        self.set(Function::SetInteger, "Integer", vrs, &v)
+        self.set(Function::SetInteger, BaseType::Integer, vrs, values, Value::Integer)
     }
 
     /// `fmi2SetBoolean` (any non-zero value is true).
     pub fn set_boolean(&mut self, vrs: &[u32], values: &[i32]) -> Status {
-        let v: Vec<Value> = values.iter().map(|&x| Value::Boolean(x != 0)).collect();
-        self.set(Function::SetBoolean, "Boolean", vrs, &v)
+        self.set(Function::SetBoolean, BaseType::Boolean, vrs, values, |x| {
+            Value::Boolean(x != 0)
+        })
     }
 
     /// `fmi2SetString`: no String variables.
@@ -591,15 +599,17 @@ impl<S: Simulator> Instance<S> {
                 ));
             }
             sim.apply_inputs(&me.values).map_err(|e| e.to_string())?;
-            let before = sim.snapshot();
+            sim.snapshot_into(&mut me.before);
             sim.advance_to(target);
-            let mut out = me.values.clone();
-            sim.write_outputs(&mut out);
-            let bad = Var::ALL.iter().find(|v| {
-                v.spec().causality == Causality::Output && matches!(out.get(**v), Value::Real(x) if !x.is_finite())
-            });
+            me.scratch.assign(&me.values);
+            sim.write_outputs(&mut me.scratch);
+            let out = &me.scratch;
+            let bad = Var::REAL_OUTPUTS
+                .iter()
+                .find(|&&v| matches!(out.get(v), Value::Real(x) if !x.is_finite()));
             if let Some(v) = bad {
-                sim.restore(&before)
+                let before = me.before.as_ref().expect("saved above");
+                sim.restore(before)
                     .map_err(|e| format!("cannot return to the step start: {e}"))?;
                 me.state = SlaveState::StepFailed;
                 me.terminate_requested = true;
@@ -614,7 +624,7 @@ impl<S: Simulator> Instance<S> {
                 );
                 return Ok(Status::fmi2Discard);
             }
-            me.values = out;
+            std::mem::swap(&mut me.values, &mut me.scratch);
             me.time = target;
             Ok(Status::fmi2OK)
         })
@@ -846,6 +856,15 @@ impl<S: Simulator> Instance<S> {
             *slot = handle;
             Ok(Status::fmi2OK)
         })
+    }
+}
+
+fn base_name(ty: BaseType) -> &'static str {
+    match ty {
+        BaseType::Real => "Real",
+        BaseType::Integer => "Integer",
+        BaseType::Boolean => "Boolean",
+        BaseType::String => "String",
     }
 }
 

@@ -67,6 +67,11 @@ impl Values {
             })
     }
 
+    /// Makes `self` a copy of `other`, reusing its buffer (no allocation).
+    pub(crate) fn assign(&mut self, other: &Values) {
+        self.0.clone_from(&other.0);
+    }
+
     /// The value of `v`.
     pub fn get(&self, v: Var) -> Value {
         self.0[v as usize]
@@ -161,6 +166,14 @@ pub trait Simulator: Sized + Send + 'static {
 
     /// A snapshot of everything that evolves.
     fn snapshot(&self) -> Self::Snapshot;
+
+    /// Stores a snapshot in `into`; what [`Simulator::snapshot`] returns.
+    /// A model whose snapshot can be refreshed in place overrides this, so
+    /// that `fmi2DoStep`, which saves the model before each step, reuses the
+    /// buffers of the last one.
+    fn snapshot_into(&self, into: &mut Option<Self::Snapshot>) {
+        *into = Some(self.snapshot());
+    }
 
     /// Restores a snapshot taken from a model built with the same
     /// parameters.

@@ -7,11 +7,11 @@
 
 use std::sync::OnceLock;
 
-use crate::fmi2::LogCategory;
 use crate::fmi2::model_description::{
-    Causality, CoSimulation, DefaultExperiment, Initial, ModelDescription, ScalarVariable, Unit, Variability,
+    BaseType, Causality, CoSimulation, DefaultExperiment, Initial, ModelDescription, ScalarVariable, Unit, Variability,
     VariableType,
 };
+use crate::fmi2::{LogCategory, SlaveState};
 
 /// The modelIdentifier, also the name of the shared library inside the FMU.
 pub const MODEL_IDENTIFIER: &str = "RotorContact";
@@ -159,6 +159,16 @@ impl Var {
             Omega,
             phi,
             phi_whirl,
+        ]
+    };
+
+    /// The Real outputs, in table order: what `fmi2DoStep` checks for
+    /// finite values at the end of every step (a test checks the list
+    /// against the table).
+    pub(crate) const REAL_OUTPUTS: [Var; 15] = {
+        use Var::*;
+        [
+            y2, x2, y8, x8, y5, x5, vy5, vx5, d5, Fc_y, Fc_x, F_N, Omega, phi, phi_whirl,
         ]
     };
 
@@ -514,6 +524,47 @@ pub(crate) fn to_scalar_variable(v: Var) -> ScalarVariable {
     }
 }
 
+/// What the C API checks of a variable at every `fmi2Get*` / `fmi2Set*`:
+/// its row, its base type and the states in which it may be set, worked out
+/// once per process from [`to_scalar_variable`] (which allocates its strings
+/// on each call, and was the largest FMI cost of `fmi2GetReal`, issue 8).
+/// Plain data: the table holds no heap memory (see [`guid`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Access {
+    /// The row of the table.
+    pub spec: Spec,
+    /// The base type of the `<ScalarVariable>`.
+    pub base: BaseType,
+    /// Bit `s as u16` is set if `ScalarVariable::settable_in(s)` holds.
+    settable: u16,
+}
+
+impl Access {
+    /// `ScalarVariable::settable_in(state)` of the variable.
+    pub fn settable_in(&self, state: SlaveState) -> bool {
+        self.settable & (1 << state as u16) != 0
+    }
+}
+
+/// The [`Access`] row of `v`.
+pub(crate) fn access(v: Var) -> &'static Access {
+    static TABLE: OnceLock<[Access; Var::ALL.len()]> = OnceLock::new();
+    &TABLE.get_or_init(|| {
+        Var::ALL.map(|v| {
+            let sv = to_scalar_variable(v);
+            let settable = SlaveState::ALL
+                .iter()
+                .filter(|&&s| sv.settable_in(s))
+                .fold(0u16, |m, &s| m | (1 << s as u16));
+            Access {
+                spec: v.spec(),
+                base: sv.ty.base_type(),
+                settable,
+            }
+        })
+    })[v as usize]
+}
+
 /// The SI units that the table uses.
 fn units() -> Vec<Unit> {
     vec![
@@ -609,6 +660,23 @@ mod tests {
         }
         assert_eq!(Var::ALL.len(), Var::phi_whirl as usize + 1);
         assert_eq!(Var::from_vr(Var::ALL.len() as u32), None);
+    }
+
+    #[test]
+    fn access_rows_agree_with_the_scalar_variables() {
+        let real_outputs: Vec<Var> = Var::ALL
+            .into_iter()
+            .filter(|v| v.spec().causality == Causality::Output && matches!(v.spec().kind, Kind::Real { .. }))
+            .collect();
+        assert_eq!(real_outputs, Var::REAL_OUTPUTS);
+        for v in Var::ALL {
+            let (a, sv) = (access(v), to_scalar_variable(v));
+            assert_eq!(a.spec, v.spec(), "{v:?}");
+            assert_eq!(a.base, sv.ty.base_type(), "{v:?}");
+            for s in SlaveState::ALL {
+                assert_eq!(a.settable_in(s), sv.settable_in(s), "{v:?} in {s:?}");
+            }
+        }
     }
 
     #[test]

@@ -139,6 +139,19 @@ pub enum SlaveState {
 }
 
 impl SlaveState {
+    /// Every state, in declaration order.
+    pub const ALL: [SlaveState; 9] = [
+        Self::Instantiated,
+        Self::InitializationMode,
+        Self::StepComplete,
+        Self::StepInProgress,
+        Self::StepFailed,
+        Self::StepCanceled,
+        Self::Terminated,
+        Self::Error,
+        Self::Fatal,
+    ];
+
     const fn bit(self) -> u16 {
         1 << self as u16
     }
