@@ -1,0 +1,76 @@
+//! Throughput of the paper scenario through the harness, in-process, as
+//! `rotorsim run --quiet --no-plots paper-forward` runs it (issue 8):
+//! plan (unpack and load the FMU), instantiate and initialise, 5,000
+//! communication steps of 1 ms over the paper's 5 s run-up (Section 4,
+//! forward whirl), `results.csv` streamed to a temporary folder and
+//! `summary.json` written. Only the estimator blocks differ:
+//!
+//! - `scenario_paper_forward_5s/fmu_only`: the RotorContact FMU alone
+//!   (truth, FMI calls, harness loop and CSV);
+//! - `scenario_paper_forward_5s/fmu_paper_ekf`: plus the `paper` EKF (one
+//!   1 ms predict + update per step): the issue's "truth in the FMU, plus
+//!   the EKF, plus FMI overhead";
+//! - `scenario_paper_forward_5s/fmu_both_estimators`: the built-in
+//!   scenario as shipped, with its `paper` and `stabilised` estimators.
+//!
+//! Each iteration simulates 5 s, so "× real time" is 5 s / median. The FMU
+//! is packed once, outside the timing (rotorsim packs it at start-up).
+//!
+//! `cargo bench -p cosim-harness --bench scenario`
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use cosim_harness::{Outcome, Plan, PlanOptions, RunOptions, Scenario, builtin};
+use criterion::{Criterion, criterion_group, criterion_main};
+
+/// The built-in `paper-forward` with only the estimators named in `keep`.
+fn paper_forward(keep: &[&str]) -> Scenario {
+    let mut s = builtin::scenario("paper-forward").expect("a built-in scenario");
+    s.file.estimators.retain(|e| keep.contains(&e.name.as_str()));
+    assert_eq!(s.file.estimators.len(), keep.len(), "paper-forward has {keep:?}");
+    s
+}
+
+fn scenario(c: &mut Criterion) {
+    let fmu =
+        builtin::rotor_fmu(None).expect("libfmu_export.so next to the bench: cargo build --release -p fmu-export");
+    let options = PlanOptions {
+        rotor_fmu: Some(fmu.path.clone()),
+    };
+    let out = tempfile::tempdir().expect("a temporary folder");
+    let mut g = c.benchmark_group("scenario_paper_forward_5s");
+    g.warm_up_time(Duration::from_millis(100))
+        .measurement_time(Duration::from_secs(5))
+        .sample_size(10);
+    for (id, keep) in [
+        ("fmu_only", &[][..]),
+        ("fmu_paper_ekf", &["paper"][..]),
+        ("fmu_both_estimators", &["paper", "stabilised"][..]),
+    ] {
+        let s = paper_forward(keep);
+        let dir = out.path().join(id);
+        g.bench_function(id, |b| {
+            b.iter(|| {
+                let plan = Plan::new(s.clone(), &options).expect("a valid plan");
+                let session = plan.start().expect("the FMU initialises");
+                let summary = session
+                    .run(
+                        &dir,
+                        RunOptions {
+                            no_plots: true,
+                            ..RunOptions::default()
+                        },
+                    )
+                    .expect("the run writes its results");
+                assert_eq!(summary.outcome, Outcome::Completed);
+                assert_eq!(summary.steps_done, 5000);
+                black_box(summary.max_contact_force_n)
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, scenario);
+criterion_main!(benches);
