@@ -204,3 +204,138 @@ fn wrong_step_dimension_is_rejected() {
     .unwrap_err();
     assert!(matches!(err, ekf::EkfError::DimensionMismatch { .. }), "{err:?}");
 }
+
+#[test]
+fn banded_agrees_with_dense_implicit_scheme() {
+    agree(1, LuKind::Banded);
+    agree(4, LuKind::Banded);
+}
+
+/// Plane of a displacement or velocity state of the rotor: `y, θx` (DOFs
+/// `4i`, `4i + 3`) form one bending plane, `x, θy` the other; the two
+/// parameters are their own.
+fn plane(state: usize, nd: usize) -> usize {
+    if state >= 2 * nd {
+        return 2 + state - 2 * nd;
+    }
+    match (state % nd) % 4 {
+        0 | 3 => 0,
+        _ => 1,
+    }
+}
+
+/// The band structure the band LU relies on: `L` does not couple the two
+/// bending planes (no gyroscopic terms in the model), reverse Cuthill–McKee
+/// finds the four parts (two planes, two parameters) and numbers each plane
+/// to bandwidth 7 (4 states per node, neighbouring nodes coupled), and the
+/// factorisation makes no row exchange, so `U` keeps bandwidth 7.
+#[test]
+fn band_structure_of_the_rotor() {
+    for refine in [1, 4, 16] {
+        let rotor = rotor_model::Rotor::new(ekf::samples::refined_paper_config(refine)).unwrap();
+        let step = ImplicitStep::from_second_order(
+            rotor.mass(),
+            rotor.stiffness(),
+            rotor.damping(),
+            1e-3,
+            2,
+            LuKind::Banded,
+        )
+        .unwrap();
+        let nd = rotor.n_dof();
+        let l = step.lhs_dense();
+        let mut cross = 0usize;
+        for i in 0..step.dim() {
+            for j in 0..step.dim() {
+                if plane(i, nd) != plane(j, nd) && l[(i, j)] != 0.0 {
+                    cross += 1;
+                }
+            }
+        }
+        assert_eq!(cross, 0, "entries of L coupling the planes");
+        let info = step.band_info().unwrap();
+        println!("{} elements: {info:?}", 8 * refine);
+        assert_eq!(info.components, 4);
+        assert_eq!((info.lower, info.upper, info.upper_u), (7, 6, 6));
+        assert!(!info.pivoting && !info.row_exchanges);
+        // No growth (the argument in `ImplicitStep::from_second_order`).
+        assert!(info.growth <= 2.0, "{info:?}");
+        // The order keeps each part contiguous.
+        let order = step.band_order().unwrap();
+        let changes = order.windows(2).filter(|w| plane(w[0], nd) != plane(w[1], nd)).count();
+        assert_eq!(changes, 3);
+    }
+}
+
+/// The band LU (no pivoting) against faer's simplicial LU (partial
+/// pivoting) of the same `L`, on `Φ B` and `L⁻¹ B` for a dense `B` (n
+/// right-hand sides, both layouts): 1e-12 relative. On a 20-step filter run
+/// (x̂, P after every predict and update), where the gain's solve amplifies
+/// the difference of the two factorisations, to `κ(L) ε` as in [`agree`]
+/// (1e-10 at 8 elements, 1.7e-9 at 16; measured 1.1e-12 and below).
+#[test]
+fn banded_agrees_with_faer_lu() {
+    for refine in [1, 2] {
+        let rotor = rotor_model::Rotor::new(ekf::samples::refined_paper_config(refine)).unwrap();
+        let make = |kind| {
+            ImplicitStep::from_second_order(rotor.mass(), rotor.stiffness(), rotor.damping(), 1e-3, 2, kind).unwrap()
+        };
+        let (band, faer_lu) = (make(LuKind::Banded), make(LuKind::Simplicial));
+        let n = band.dim();
+        let b = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 13) % 17) as f64 - 8.0);
+        let apply = |s: &ImplicitStep| {
+            let mut y = DMatrix::zeros(n, n);
+            let mut scratch = s.solve_scratch(n);
+            s.apply(
+                faer::MatMut::from_column_major_slice_mut(y.as_mut_slice(), n, n),
+                faer::MatRef::from_column_major_slice(b.as_slice(), n, n),
+                &mut scratch,
+            );
+            y
+        };
+        let want = apply(&faer_lu);
+        let err = rel_mat(&apply(&band), &want);
+        // rows layout: B by rows (the transpose's column-major storage)
+        let mut rows = b.transpose().as_slice().to_vec();
+        band.solve_rows_in_place(&mut rows, n);
+        let mut cols = b.clone();
+        let mut scratch = faer_lu.solve_scratch(n);
+        faer_lu.solve_in_place(
+            faer::MatMut::from_column_major_slice_mut(cols.as_mut_slice(), n, n),
+            &mut scratch,
+        );
+        let err_rows = rel_mat(&DMatrix::from_row_slice(n, n, &rows), &cols);
+        println!("{} elements: Φ B {err:.1e}, L⁻¹ B by rows {err_rows:.1e}", 8 * refine);
+        assert!(err <= 1e-12 && err_rows <= 1e-12, "{err:.1e} {err_rows:.1e}");
+    }
+    for refine in [1, 2] {
+        let banded = implicit_rotor_problem(refine, ImplicitForm::Sparse, LuKind::Banded, 7).unwrap();
+        let simplicial = implicit_rotor_problem(refine, ImplicitForm::Sparse, LuKind::Simplicial, 7).unwrap();
+        let (_, zs) = simulate_implicit(&simplicial, STEPS, 8);
+        let (wx, wp) = worst(
+            &trace::<SparseFaer>(&banded, ImplicitForm::Sparse, &zs),
+            &trace::<SparseFaer>(&simplicial, ImplicitForm::Sparse, &zs),
+        );
+        println!("{} elements, filter run: worst x {wx:.1e}, P {wp:.1e}", 8 * refine);
+        let tol = tolerance(banded.process.step());
+        assert!(wx <= tol && wp <= tol, "x {wx:.1e}, P {wp:.1e} > {tol:.1e}");
+    }
+}
+
+/// A new step size on the band factors equals a fresh construction bit for
+/// bit.
+#[test]
+fn banded_set_step_equals_fresh_construction() {
+    let rotor = rotor_model::Rotor::new(ekf::samples::refined_paper_config(2)).unwrap();
+    let (m, k, d) = (rotor.mass(), rotor.stiffness(), rotor.damping());
+    let mut a = ImplicitStep::from_second_order(m, k, d, 1e-3, 2, LuKind::Banded).unwrap();
+    a.set_step(5e-5).unwrap();
+    let b = ImplicitStep::from_second_order(m, k, d, 5e-5, 2, LuKind::Banded).unwrap();
+    let n = a.dim();
+    let x: Vec<f64> = (0..3 * n).map(|i| (i as f64 * 0.37).sin()).collect();
+    let (mut xa, mut xb) = (x.clone(), x);
+    a.solve_rows_in_place(&mut xa, 3);
+    b.solve_rows_in_place(&mut xb, 3);
+    assert_eq!(xa, xb);
+    assert_eq!(a.band_info(), b.band_info());
+}

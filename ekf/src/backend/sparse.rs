@@ -63,6 +63,11 @@ pub enum LuKind {
     Simplicial,
     /// Supernodal factors (dense blocks, solved with dense kernels).
     Supernodal,
+    /// Not faer's: a band LU of `L` after a reverse Cuthill–McKee
+    /// permutation (bandwidth 7 for the rotor), partial pivoting within the
+    /// band, solved on right-hand sides stored by rows (see
+    /// `docs/sparse-study.md`).
+    Banded,
 }
 
 impl LuKind {
@@ -71,6 +76,8 @@ impl LuKind {
             LuKind::Auto => SupernodalThreshold::AUTO,
             LuKind::Simplicial => SupernodalThreshold::FORCE_SIMPLICIAL,
             LuKind::Supernodal => SupernodalThreshold::FORCE_SUPERNODAL,
+            // The faer symbolic LU is still made (it is cheap) but not used.
+            LuKind::Banded => SupernodalThreshold::AUTO,
         }
     }
 }
@@ -97,7 +104,57 @@ pub struct ImplicitStep {
     rhs: SparseColMat<usize, f64>,
     symbolic: SymbolicLu<usize>,
     numeric: NumericLu<usize, f64>,
+    banded: Option<Banded>,
     dense: OnceLock<DMatrix<f64>>,
+}
+
+/// The [`LuKind::Banded`] factors of `L` and what the predict needs with
+/// them.
+#[derive(Debug, Clone)]
+struct Banded {
+    /// Threshold partial pivoting (general patterns) or none (second-order
+    /// systems in their node order, see `from_second_order`).
+    pivoting: bool,
+    /// Position → original index (`Π`).
+    order: Vec<usize>,
+    /// Original index → position.
+    pos: Vec<usize>,
+    /// Bandwidths `(kl, ku)` of `Π L Πᵀ`.
+    widths: (usize, usize),
+    /// Connected components of the pattern.
+    components: usize,
+    lu: band::BandLu,
+    /// `Π R` by rows: row `p` is row `order[p]` of `R` (original columns).
+    r_ptr: Vec<usize>,
+    r_col: Vec<usize>,
+    r_val: Vec<f64>,
+}
+
+/// The structure of a [`LuKind::Banded`] factorisation (for tests and
+/// reports).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BandInfo {
+    /// Lower bandwidth of the permuted `L` (and of its `L` factor).
+    pub lower: usize,
+    /// Upper bandwidth of the permuted `L`.
+    pub upper: usize,
+    /// Upper bandwidth of the computed `U` (`upper` without row exchanges,
+    /// up to `lower + upper` with them).
+    pub upper_u: usize,
+    /// Whether the factorisation pivots (threshold partial pivoting) or
+    /// not (second-order systems, see `from_second_order`).
+    pub pivoting: bool,
+    /// Whether partial pivoting exchanged rows.
+    pub row_exchanges: bool,
+    /// Growth factor `max |u_ij| / max |l_ij|` of the equilibrated `L`.
+    pub growth: f64,
+    /// Largest multiplier `max |l_ij|` of the `L` factor.
+    pub max_multiplier: f64,
+    /// Connected components of the pattern of `L + Lᵀ` (for the rotor: two
+    /// bending planes and the two augmented parameters).
+    pub components: usize,
+    /// Flops of one solve per right-hand side, as the band kernel runs them.
+    pub solve_flops_per_rhs: usize,
 }
 
 impl PartialEq for ImplicitStep {
@@ -193,7 +250,39 @@ impl ImplicitStep {
             }
             col_ptr.push(row_idx.len());
         }
-        Self::from_pattern(n, col_ptr, row_idx, e_val, a_val, h, lu_kind)
+        // The band order of a second-order system: each connected part of
+        // the pattern (for the rotor: the two bending planes, the
+        // parameters) by itself, node by node, each DOF's displacement
+        // before its velocity ([y, ẏ, θx, θ̇x] per node): bandwidth 7 below
+        // and 6 above for 4 DOFs per node coupled to the neighbouring nodes.
+        //
+        // No pivoting, and why that is safe: in this order the displacement
+        // row of DOF i holds only `1` (diagonal) and `-h/2` (its velocity),
+        // and no earlier step touches it, so its pivot is 1; eliminating it
+        // adds `h²/4 K[:, i]` to the velocity column i, which is eliminated
+        // next. So the velocity pivots are exactly those of the LU of the
+        // Schur complement `S = M + h/2 D + h²/4 K`, symmetric positive
+        // definite (M > 0, D, K ≥ 0 symmetric: no gyroscopic terms), and
+        // Gaussian elimination without pivoting on an SPD matrix is
+        // backward stable (Higham, Accuracy and Stability, Thm. 10.3 via
+        // Cholesky). The power-of-two row equilibration multiplies the
+        // factors exactly (it scales rows of L̂ and Û by powers of two), so
+        // it changes nothing. What stays large are some multipliers (20 for
+        // the paper rotor: the equilibrated rows of y and θ differ in scale
+        // by about `l²`), not the growth of U (0.98). Partial pivoting would
+        // exchange rows for those multipliers and widen U from 6 to 10.
+        // Checked: `BandInfo::growth` and the tests against faer's partially
+        // pivoted LU.
+        let order = (lu_kind == LuKind::Banded).then(|| {
+            let part = band::components(n, &col_ptr, &row_idx);
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by_key(|&s| {
+                let (dof, kind) = if s < 2 * nd { (s % nd, s / nd) } else { (s, 0) };
+                (part[s], dof, kind)
+            });
+            order
+        });
+        Self::from_pattern_ordered(n, col_ptr, row_idx, e_val, a_val, h, lu_kind, order.map(|o| (o, false)))
     }
 
     /// `E` and `Ã` given on one column-compressed pattern (`col_ptr`,
@@ -212,6 +301,23 @@ impl ImplicitStep {
         a_val: Vec<f64>,
         h: f64,
         lu_kind: LuKind,
+    ) -> Result<Self, EkfError> {
+        Self::from_pattern_ordered(n, col_ptr, row_idx, e_val, a_val, h, lu_kind, None)
+    }
+
+    /// As [`ImplicitStep::from_pattern`], with the band order given
+    /// (position → index) and whether to pivot, for [`LuKind::Banded`];
+    /// `None`: reverse Cuthill–McKee and threshold partial pivoting.
+    #[allow(clippy::too_many_arguments)]
+    fn from_pattern_ordered(
+        n: usize,
+        col_ptr: Vec<usize>,
+        row_idx: Vec<usize>,
+        e_val: Vec<f64>,
+        a_val: Vec<f64>,
+        h: f64,
+        lu_kind: LuKind,
+        order: Option<(Vec<usize>, bool)>,
     ) -> Result<Self, EkfError> {
         if !(h > 0.0 && h.is_finite()) {
             return Err(bad_step(h));
@@ -232,6 +338,16 @@ impl ImplicitStep {
             value: format!("{e:?}"),
             reason: "the symbolic sparse LU must succeed",
         })?;
+        let banded = (lu_kind == LuKind::Banded).then(|| {
+            let (rcm, components) = band::rcm_order(n, &col_ptr, &row_idx);
+            let (order, pivoting) = order.unwrap_or((rcm, true));
+            let mut pos = vec![0; n];
+            for (p, &i) in order.iter().enumerate() {
+                pos[i] = p;
+            }
+            let widths = band::bandwidths(&col_ptr, &row_idx, &pos);
+            (order, pos, widths, components, pivoting)
+        });
         let mut step = Self {
             n,
             h,
@@ -245,8 +361,22 @@ impl ImplicitStep {
             rhs,
             symbolic,
             numeric: NumericLu::new(),
+            banded: None,
             dense: OnceLock::new(),
         };
+        if let Some((order, pos, widths, components, pivoting)) = banded {
+            step.banded = Some(Banded {
+                pivoting,
+                order,
+                pos,
+                widths,
+                components,
+                lu: band::BandLu::default(),
+                r_ptr: Vec::new(),
+                r_col: Vec::new(),
+                r_val: Vec::new(),
+            });
+        }
         step.set_step(h)?;
         Ok(step)
     }
@@ -299,6 +429,39 @@ impl ImplicitStep {
             *l *= self.row_scale[i];
             *r *= self.row_scale[i];
         }
+        self.dense = OnceLock::new();
+        if let Some(b) = self.banded.as_mut() {
+            b.lu = band::BandLu::factor(
+                &self.col_ptr,
+                &self.row_idx,
+                self.lhs.val(),
+                &b.pos,
+                b.widths,
+                b.pivoting,
+            )?;
+            // Π R by rows, for the predict's products on row-stored blocks.
+            let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); self.n];
+            for j in 0..self.n {
+                for p in self.col_ptr[j]..self.col_ptr[j + 1] {
+                    let v = self.rhs.val()[p];
+                    if v != 0.0 {
+                        rows[b.pos[self.row_idx[p]]].push((j, v));
+                    }
+                }
+            }
+            b.r_ptr.clear();
+            b.r_col.clear();
+            b.r_val.clear();
+            b.r_ptr.push(0);
+            for r in rows {
+                for (j, v) in r {
+                    b.r_col.push(j);
+                    b.r_val.push(v);
+                }
+                b.r_ptr.push(b.r_col.len());
+            }
+            return Ok(());
+        }
         let par = Par::Seq;
         let mut buf = MemBuffer::new(
             self.symbolic
@@ -313,7 +476,6 @@ impl ImplicitStep {
                 Default::default(),
             )
             .map_err(lu_error)?;
-        self.dense = OnceLock::new();
         Ok(())
     }
 
@@ -359,6 +521,70 @@ impl ImplicitStep {
         a
     }
 
+    /// `L = S (E - h/2 Ã)` as faer's sparse matrix (same pattern as given,
+    /// `S` the row equilibration): for studies of other factorisations.
+    pub fn lhs_sparse(&self) -> faer::sparse::SparseColMatRef<'_, usize, f64> {
+        self.lhs.as_ref()
+    }
+
+    /// The structure of the band factorisation, for [`LuKind::Banded`].
+    pub fn band_info(&self) -> Option<BandInfo> {
+        self.banded.as_ref().map(|b| BandInfo {
+            lower: b.widths.0,
+            upper: b.widths.1,
+            upper_u: b.lu.ku,
+            pivoting: b.pivoting,
+            row_exchanges: b.lu.swapped(),
+            growth: b.lu.growth,
+            max_multiplier: b.lu.max_multiplier,
+            components: b.components,
+            solve_flops_per_rhs: b.lu.solve_flops_per_rhs(),
+        })
+    }
+
+    /// The band order (position → original index), for [`LuKind::Banded`].
+    pub fn band_order(&self) -> Option<&[usize]> {
+        self.banded.as_ref().map(|b| b.order.as_slice())
+    }
+
+    /// `b ← (E - h/2 Ã)⁻¹ b` on `ncols` right-hand sides stored by rows
+    /// (`b[i ncols + j]` = row `i`, right-hand side `j`), original state
+    /// order. With [`LuKind::Banded`] this is the band kernel's own layout
+    /// (plus the permutation `Π`); the faer kinds copy to column-major and
+    /// back.
+    ///
+    /// # Panics
+    /// If `b.len() != n ncols`.
+    pub fn solve_rows_in_place(&self, b: &mut [f64], ncols: usize) {
+        let n = self.n;
+        assert_eq!(b.len(), n * ncols, "n rows of ncols values");
+        if let Some(band) = &self.banded {
+            let mut t = vec![0.0; n * ncols];
+            for (p, &i) in band.order.iter().enumerate() {
+                let s = self.row_scale[i];
+                for (x, &y) in t[p * ncols..(p + 1) * ncols]
+                    .iter_mut()
+                    .zip(&b[i * ncols..(i + 1) * ncols])
+                {
+                    *x = s * y;
+                }
+            }
+            band.lu.solve_rows(&mut t, ncols);
+            for (p, &i) in band.order.iter().enumerate() {
+                b[i * ncols..(i + 1) * ncols].copy_from_slice(&t[p * ncols..(p + 1) * ncols]);
+            }
+        } else {
+            let mut t = faer::Mat::<f64>::from_fn(n, ncols, |i, j| b[i * ncols + j]);
+            let mut scratch = self.solve_scratch(ncols);
+            self.solve_in_place(t.as_mut(), &mut scratch);
+            for i in 0..n {
+                for j in 0..ncols {
+                    b[i * ncols + j] = t[(i, j)];
+                }
+            }
+        }
+    }
+
     /// Scratch size for [`ImplicitStep::solve_in_place`] with `ncols`
     /// right-hand sides.
     pub fn solve_scratch(&self, ncols: usize) -> MemBuffer {
@@ -379,6 +605,24 @@ impl ImplicitStep {
 
     /// `b ← L⁻¹ b` with the equilibrated `L = S (E - h/2 Ã)`.
     fn solve_scaled_in_place(&self, b: MatMut<'_, f64>, scratch: &mut MemBuffer) {
+        if let Some(band) = &self.banded {
+            // Columns to rows (permuted), the band solve, and back.
+            let mut b = b;
+            let (n, c) = (self.n, b.ncols());
+            let mut t = vec![0.0; n * c];
+            for (p, &i) in band.order.iter().enumerate() {
+                for j in 0..c {
+                    t[p * c + j] = b[(i, j)];
+                }
+            }
+            band.lu.solve_rows(&mut t, c);
+            for (p, &i) in band.order.iter().enumerate() {
+                for j in 0..c {
+                    b[(i, j)] = t[p * c + j];
+                }
+            }
+            return;
+        }
         LuRef::new_unchecked(&self.symbolic, &self.numeric).solve_in_place_with_conj(
             Conj::No,
             b,
@@ -450,6 +694,70 @@ fn view_mut(a: &mut DMatrix<f64>) -> MatMut<'_, f64> {
 }
 
 impl SparseBackend {
+    /// The predict of [`SparseBackend::predict_implicit`] on the band
+    /// factors, every `n × n` block stored so that the band solve runs on
+    /// contiguous rows (`P` is symmetric, so its columns are its rows):
+    ///
+    /// ```text
+    /// Y₁ = Π R P                 (rows of R times rows of P)
+    /// Y₁ ← (Π L Πᵀ)⁻¹ Y₁ = Π Φ P  (band solve on rows)
+    /// G  = Φ P + D P[:, J]ᵀ      (Y₁ transposed into columns, un-permuted)
+    /// Y₂ = Π R Gᵀ                (rows of R times columns of G)
+    /// Y₂ ← Π Φ Gᵀ                (band solve on rows)
+    /// out = (Φ Gᵀ)ᵀ + G[:, J] Dᵀ = G Fᵀ = F P Fᵀ   (rows of Y₂ copied un-permuted)
+    /// ```
+    ///
+    /// One transpose, as in the faer path; the other reorderings are row
+    /// copies fused into the products.
+    #[allow(clippy::too_many_arguments)]
+    fn predict_banded(
+        &mut self,
+        p: &DMatrix<f64>,
+        band: &Banded,
+        columns: &[usize],
+        values: &DMatrix<f64>,
+        q: &DMatrix<f64>,
+        out: &mut DMatrix<f64>,
+    ) {
+        let n = p.nrows();
+        if self.gathered.shape() != (n, columns.len()) {
+            self.gathered = DMatrix::zeros(n, columns.len());
+        }
+        let y = self.g.as_mut_slice();
+        band::csr_times_rows(&band.r_ptr, &band.r_col, &band.r_val, p.as_slice(), y, n);
+        band.lu.solve_rows(y, n);
+        // G[i, j] = Y₁[pos(i), j], in tiles.
+        const T: usize = 32;
+        let w = self.w.as_mut_slice();
+        for j0 in (0..n).step_by(T) {
+            for i0 in (0..n).step_by(T) {
+                for i in i0..(i0 + T).min(n) {
+                    let src = &y[band.pos[i] * n..band.pos[i] * n + n];
+                    for j in j0..(j0 + T).min(n) {
+                        w[j * n + i] = src[j];
+                    }
+                }
+            }
+        }
+        if !columns.is_empty() {
+            gather_columns(p, columns, &mut self.gathered);
+            self.w.gemm(1.0, values, &self.gathered.transpose(), 1.0);
+        }
+        let y = self.g.as_mut_slice();
+        band::csr_times_rows(&band.r_ptr, &band.r_col, &band.r_val, self.w.as_slice(), y, n);
+        band.lu.solve_rows(y, n);
+        let o = out.as_mut_slice();
+        for (p_, &i) in band.order.iter().enumerate() {
+            o[i * n..(i + 1) * n].copy_from_slice(&y[p_ * n..(p_ + 1) * n]);
+        }
+        if !columns.is_empty() {
+            gather_columns(&self.w, columns, &mut self.gathered);
+            out.gemm(1.0, &self.gathered, &values.transpose(), 1.0);
+        }
+        *out += q;
+        symmetrise_in_place(out);
+    }
+
     fn predict_implicit(
         &mut self,
         p: &DMatrix<f64>,
@@ -459,6 +767,9 @@ impl SparseBackend {
         q: &DMatrix<f64>,
         out: &mut DMatrix<f64>,
     ) {
+        if let Some(band) = &step.banded {
+            return self.predict_banded(p, band, columns, values, q, out);
+        }
         let n = p.nrows();
         if self.scratch.is_none() {
             self.scratch = Some(step.solve_scratch(n));
@@ -521,5 +832,545 @@ impl Backend for SparseBackend {
         out: &mut DMatrix<f64>,
     ) {
         self.structured.joseph_update(p, h, k, r, u, s, out);
+    }
+}
+
+/// Band LU of the implicit step's `L` ([`LuKind::Banded`]).
+///
+/// ```text
+/// Π L Πᵀ = P₁ L₁ P₂ L₂ … U          (partial pivoting within the band, LAPACK gbtrf's scheme)
+/// ```
+///
+/// `Π` is a symmetric, bandwidth-reducing permutation (reverse Cuthill–McKee
+/// on each connected component of the pattern of `L + Lᵀ`, see
+/// [`band_order`]). For the rotor it splits the state into its
+/// independent parts (the two bending planes and the two parameters) and
+/// numbers each plane node by node, `[y, θx, ẏ, θ̇x]` (or the other plane's
+/// four), so that `L` has lower and upper bandwidth 7.
+///
+/// Pivoting: rows are exchanged when a sub-diagonal entry in the band is
+/// larger than the diagonal one. After the power-of-two row equilibration
+/// this does not happen for the rotor (the pivots are the displacement rows'
+/// 1 and the Schur complement `M + h/2 D + h²/4 K` of the velocity rows,
+/// symmetric positive definite), so `U` keeps the upper bandwidth 7; the
+/// factorisation measures the bandwidth of the `U` it produced and the solve
+/// runs over that, so a matrix that needs exchanges still gets a correct
+/// (wider) solve.
+///
+/// The solve works on right-hand sides stored by rows (row `i` of all `c`
+/// right-hand sides contiguous), in chunks of columns that stay in L2, with
+/// the inner loops across the right-hand sides (vectorised, AVX2 / AVX-512
+/// picked at run time by `pulp`).
+mod band {
+    use crate::EkfError;
+
+    /// Right-hand-side columns per chunk of the solve: 32 doubles per row
+    /// (4 AVX-512 or 8 AVX2 registers of accumulators); a chunk of the
+    /// 1,034-state rotor is 265 kB, so forward and back sweeps stay in L2.
+    const CHUNK: usize = 32;
+    /// Narrower chunk for the tail of the columns.
+    const TAIL: usize = 8;
+    /// Threshold of the partial pivoting: the diagonal entry is kept as
+    /// pivot if it is at least this fraction of the largest entry below it
+    /// in its column (UMFPACK's default pivot tolerance; the growth per
+    /// step is bounded by `1 + 1 / 0.1`). With the rotor's order no
+    /// exchange happens (test `band_structure_of_the_rotor`).
+    const PIVOT_THRESHOLD: f64 = 0.1;
+
+    /// Lower and upper bandwidth of the pattern under `pos` (original index
+    /// → position).
+    pub(super) fn bandwidths(col_ptr: &[usize], row_idx: &[usize], pos: &[usize]) -> (usize, usize) {
+        let (mut kl, mut ku) = (0, 0);
+        for j in 0..col_ptr.len() - 1 {
+            for &i in &row_idx[col_ptr[j]..col_ptr[j + 1]] {
+                let (pi, pj) = (pos[i], pos[j]);
+                if pi > pj {
+                    kl = kl.max(pi - pj);
+                } else {
+                    ku = ku.max(pj - pi);
+                }
+            }
+        }
+        (kl, ku)
+    }
+
+    /// Connected component of each index in the symmetrised pattern,
+    /// numbered in the order of their smallest index.
+    pub(super) fn components(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> Vec<usize> {
+        // union–find over the non-zeros
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut v: usize) -> usize {
+            while parent[v] != v {
+                parent[v] = parent[parent[v]];
+                v = parent[v];
+            }
+            v
+        }
+        for j in 0..n {
+            for &i in &row_idx[col_ptr[j]..col_ptr[j + 1]] {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+        let mut label = vec![usize::MAX; n];
+        let mut next = 0;
+        (0..n)
+            .map(|v| {
+                let r = root(&mut parent, v);
+                if label[r] == usize::MAX {
+                    label[r] = next;
+                    next += 1;
+                }
+                label[r]
+            })
+            .collect()
+    }
+
+    /// Reverse Cuthill–McKee order of the symmetrised pattern, component by
+    /// component (each from a pseudo-peripheral start node, George–Liu).
+    /// Returns `order` (position → original index) and the number of
+    /// connected components.
+    pub(super) fn rcm_order(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> (Vec<usize>, usize) {
+        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for j in 0..n {
+            for &i in &row_idx[col_ptr[j]..col_ptr[j + 1]] {
+                if i != j {
+                    adj[i].push(j);
+                    adj[j].push(i);
+                }
+            }
+        }
+        for a in &mut adj {
+            a.sort_unstable();
+            a.dedup();
+        }
+        let bfs_levels = |start: usize, mask: &[bool]| -> Vec<Vec<usize>> {
+            let mut seen = vec![false; n];
+            seen[start] = true;
+            let mut levels = vec![vec![start]];
+            loop {
+                let mut next = Vec::new();
+                for &v in levels.last().expect("one level at least") {
+                    for &w in &adj[v] {
+                        if !seen[w] && !mask[w] {
+                            seen[w] = true;
+                            next.push(w);
+                        }
+                    }
+                }
+                if next.is_empty() {
+                    return levels;
+                }
+                levels.push(next);
+            }
+        };
+        let mut placed = vec![false; n];
+        let mut order = Vec::with_capacity(n);
+        let mut components = 0;
+        while let Some(seed) = (0..n).filter(|&v| !placed[v]).min_by_key(|&v| adj[v].len()) {
+            components += 1;
+            // Pseudo-peripheral node: walk to a minimum-degree node of the
+            // last BFS level while the eccentricity grows.
+            let mut start = seed;
+            let mut levels = bfs_levels(start, &placed);
+            loop {
+                let far = *levels
+                    .last()
+                    .expect("one level at least")
+                    .iter()
+                    .min_by_key(|&&v| adj[v].len())
+                    .expect("non-empty level");
+                let l2 = bfs_levels(far, &placed);
+                if l2.len() > levels.len() {
+                    start = far;
+                    levels = l2;
+                } else {
+                    break;
+                }
+            }
+            // Cuthill–McKee: breadth first, neighbours by increasing degree.
+            let first = order.len();
+            placed[start] = true;
+            order.push(start);
+            let mut head = first;
+            while head < order.len() {
+                let v = order[head];
+                head += 1;
+                let mut nb: Vec<usize> = adj[v].iter().copied().filter(|&w| !placed[w]).collect();
+                nb.sort_by_key(|&w| (adj[w].len(), w));
+                for w in nb {
+                    placed[w] = true;
+                    order.push(w);
+                }
+            }
+            order[first..].reverse();
+        }
+        (order, components)
+    }
+
+    /// The factors of `Π L Πᵀ` (see the parent docs).
+    #[derive(Debug, Clone, PartialEq, Default)]
+    pub(super) struct BandLu {
+        pub(super) n: usize,
+        /// Lower bandwidth of `Π L Πᵀ` (multipliers per column).
+        pub(super) kl: usize,
+        /// Upper bandwidth of the computed `U`.
+        pub(super) ku: usize,
+        /// `max |u_ij| / max |a_ij|`.
+        pub(super) growth: f64,
+        /// `max |l_ij|`.
+        pub(super) max_multiplier: f64,
+        /// `piv[j]`: the row exchanged with row `j` at step `j`.
+        piv: Vec<usize>,
+        /// Whether any exchange happened (then the forward sweep follows
+        /// the steps; otherwise it runs row by row, the same sums).
+        swapped: bool,
+        /// Multipliers: column form `lcol[j kl + t]` = `l(j + 1 + t, j)`.
+        lcol: Vec<f64>,
+        /// Row form (no exchanges): `lrow[i kl + t]` = `l(i, i - kl + t)`.
+        lrow: Vec<f64>,
+        /// `U` by rows, strictly upper part: `u[i ku + t - 1]` = `u(i, i + t)`.
+        u: Vec<f64>,
+        /// `1 / u(i, i)`.
+        inv_diag: Vec<f64>,
+    }
+
+    impl BandLu {
+        /// Factorises `Π A Πᵀ` for `A` given column-compressed, `pos` the
+        /// position of each original index, `(kl, ku)` the bandwidths of
+        /// the permuted pattern.
+        pub(super) fn factor(
+            col_ptr: &[usize],
+            row_idx: &[usize],
+            val: &[f64],
+            pos: &[usize],
+            (kl, ku): (usize, usize),
+            pivoting: bool,
+        ) -> Result<Self, EkfError> {
+            let n = col_ptr.len() - 1;
+            let w = 2 * kl + ku + 1;
+            // Row-major band: a(i, j) at i w + (j + kl - i), j - i in [-kl, kl + ku].
+            let at = |i: usize, j: usize| i * w + j + kl - i;
+            let mut a = vec![0.0; n * w];
+            for j in 0..n {
+                for p in col_ptr[j]..col_ptr[j + 1] {
+                    a[at(pos[row_idx[p]], pos[j])] += val[p];
+                }
+            }
+            let mut piv = vec![0; n];
+            let mut lcol = vec![0.0; n * kl];
+            for j in 0..n {
+                let last = (j + kl).min(n - 1);
+                let right = (j + kl + ku).min(n - 1);
+                // Threshold partial pivoting: keep the diagonal unless it is
+                // below PIVOT_THRESHOLD times the largest candidate.
+                let mut p = j;
+                for i in j + 1..=last {
+                    if a[at(i, j)].abs() > a[at(p, j)].abs() {
+                        p = i;
+                    }
+                }
+                if !pivoting || a[at(j, j)].abs() >= PIVOT_THRESHOLD * a[at(p, j)].abs() {
+                    p = j;
+                }
+                let d = a[at(p, j)];
+                if d == 0.0 || !d.is_finite() {
+                    return Err(EkfError::BadSetting {
+                        name: "implicit step matrix E - h/2 Ã".into(),
+                        value: format!("zero or non-finite pivot {d} in column {j} of the band LU"),
+                        reason: "the band LU must succeed (E - h/2 Ã non-singular)",
+                    });
+                }
+                piv[j] = p;
+                if p != j {
+                    for k in j..=right {
+                        a.swap(at(j, k), at(p, k));
+                    }
+                }
+                for i in j + 1..=last {
+                    let l = a[at(i, j)] / d;
+                    a[at(i, j)] = 0.0;
+                    lcol[j * kl + (i - j - 1)] = l;
+                    if l != 0.0 {
+                        for k in j + 1..=right {
+                            a[at(i, k)] -= l * a[at(j, k)];
+                        }
+                    }
+                }
+            }
+            let swapped = piv.iter().enumerate().any(|(j, &p)| p != j);
+            // Bandwidth of the U produced (kl + ku at most).
+            let mut ku_u = 0;
+            for i in 0..n {
+                for t in 1..=(kl + ku).min(n - 1 - i) {
+                    if a[at(i, i + t)] != 0.0 {
+                        ku_u = ku_u.max(t);
+                    }
+                }
+            }
+            let a_max = val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let u_max = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let l_max = lcol.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let mut u = vec![0.0; n * ku_u];
+            let mut inv_diag = vec![0.0; n];
+            for i in 0..n {
+                inv_diag[i] = 1.0 / a[at(i, i)];
+                for t in 1..=ku_u.min(n - 1 - i) {
+                    u[i * ku_u + t - 1] = a[at(i, i + t)];
+                }
+            }
+            let mut lrow = vec![0.0; n * kl];
+            if !swapped {
+                for j in 0..n {
+                    for t in 0..kl.min(n - 1 - j) {
+                        let i = j + 1 + t;
+                        lrow[i * kl + (j + kl - i)] = lcol[j * kl + t];
+                    }
+                }
+            }
+            Ok(Self {
+                n,
+                kl,
+                ku: ku_u,
+                growth: u_max / a_max,
+                max_multiplier: l_max,
+                piv,
+                swapped,
+                lcol,
+                lrow,
+                u,
+                inv_diag,
+            })
+        }
+
+        /// Whether partial pivoting exchanged rows.
+        pub(super) fn swapped(&self) -> bool {
+            self.swapped
+        }
+
+        /// Flops of one solve per right-hand side, as the kernel runs them:
+        /// a multiply and a subtraction per stored multiplier and per
+        /// stored entry of `U` (zeros inside the band included), one
+        /// multiplication per row.
+        pub(super) fn solve_flops_per_rhs(&self) -> usize {
+            let n = self.n;
+            let lower: usize = (0..n).map(|i| i.min(self.kl)).sum();
+            let upper: usize = (0..n).map(|i| (n - 1 - i).min(self.ku)).sum();
+            2 * (lower + upper) + n
+        }
+
+        /// `b ← (Π L Πᵀ)⁻¹ b`, `b` holding `n` rows of `ncols` values each
+        /// (row `i` at `b[i ncols..(i + 1) ncols]`).
+        pub(super) fn solve_rows(&self, b: &mut [f64], ncols: usize) {
+            assert_eq!(b.len(), self.n * ncols, "right-hand sides: n rows of ncols");
+            pulp::Arch::new().dispatch(Solve { lu: self, b, ncols });
+        }
+    }
+
+    struct Solve<'a> {
+        lu: &'a BandLu,
+        b: &'a mut [f64],
+        ncols: usize,
+    }
+
+    impl pulp::WithSimd for Solve<'_> {
+        type Output = ();
+
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let Self { lu, b, ncols } = self;
+            let mut c0 = 0;
+            while c0 + CHUNK <= ncols {
+                sweep::<CHUNK>(lu, b, ncols, c0);
+                c0 += CHUNK;
+            }
+            while c0 + TAIL <= ncols {
+                sweep::<TAIL>(lu, b, ncols, c0);
+                c0 += TAIL;
+            }
+            while c0 < ncols {
+                sweep::<1>(lu, b, ncols, c0);
+                c0 += 1;
+            }
+        }
+    }
+
+    /// Forward and back substitution on columns `c0 .. c0 + W`.
+    #[inline(always)]
+    fn sweep<const W: usize>(lu: &BandLu, b: &mut [f64], ncols: usize, c0: usize) {
+        let (n, kl, ku) = (lu.n, lu.kl, lu.ku);
+        let row = |i: usize| i * ncols + c0;
+        if lu.swapped {
+            // Column form, exchanges interleaved (LAPACK gbtrs).
+            for j in 0..n {
+                let p = lu.piv[j];
+                if p != j {
+                    for l in 0..W {
+                        b.swap(row(j) + l, row(p) + l);
+                    }
+                }
+                let xj: [f64; W] = b[row(j)..row(j) + W].try_into().expect("W values");
+                for t in 0..kl.min(n - 1 - j) {
+                    let m = lu.lcol[j * kl + t];
+                    let bi = &mut b[row(j + 1 + t)..row(j + 1 + t) + W];
+                    for l in 0..W {
+                        bi[l] -= m * xj[l];
+                    }
+                }
+            }
+        } else {
+            // Row form: the same subtractions in the same order, each row
+            // accumulated in registers and written once.
+            for i in 0..n {
+                let mut acc: [f64; W] = b[row(i)..row(i) + W].try_into().expect("W values");
+                let t0 = kl - i.min(kl);
+                for t in t0..kl {
+                    let m = lu.lrow[i * kl + t];
+                    let k = i + t - kl;
+                    let bk = &b[row(k)..row(k) + W];
+                    for l in 0..W {
+                        acc[l] -= m * bk[l];
+                    }
+                }
+                b[row(i)..row(i) + W].copy_from_slice(&acc);
+            }
+        }
+        for i in (0..n).rev() {
+            let mut acc: [f64; W] = b[row(i)..row(i) + W].try_into().expect("W values");
+            for t in 1..=ku.min(n - 1 - i) {
+                let m = lu.u[i * ku + t - 1];
+                let bk = &b[row(i + t)..row(i + t) + W];
+                for l in 0..W {
+                    acc[l] -= m * bk[l];
+                }
+            }
+            let d = lu.inv_diag[i];
+            for v in &mut acc {
+                *v *= d;
+            }
+            b[row(i)..row(i) + W].copy_from_slice(&acc);
+        }
+    }
+
+    /// `out` row `p` ← `Σ_q vals[q] src[cols[q]]` over row `p` of a
+    /// compressed-row matrix (`rows[p]..rows[p + 1]`), each `src` row
+    /// `ncols` contiguous values: a sparse matrix times a dense one stored
+    /// by rows, vectorised across the columns.
+    pub(super) fn csr_times_rows(
+        row_ptr: &[usize],
+        cols: &[usize],
+        vals: &[f64],
+        src: &[f64],
+        out: &mut [f64],
+        ncols: usize,
+    ) {
+        pulp::Arch::new().dispatch(CsrRows {
+            row_ptr,
+            cols,
+            vals,
+            src,
+            out,
+            ncols,
+        });
+    }
+
+    struct CsrRows<'a> {
+        row_ptr: &'a [usize],
+        cols: &'a [usize],
+        vals: &'a [f64],
+        src: &'a [f64],
+        out: &'a mut [f64],
+        ncols: usize,
+    }
+
+    impl pulp::WithSimd for CsrRows<'_> {
+        type Output = ();
+
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let Self {
+                row_ptr,
+                cols,
+                vals,
+                src,
+                out,
+                ncols,
+            } = self;
+            for (p, o) in out.chunks_exact_mut(ncols).enumerate() {
+                o.fill(0.0);
+                for q in row_ptr[p]..row_ptr[p + 1] {
+                    let (v, s) = (vals[q], &src[cols[q] * ncols..(cols[q] + 1) * ncols]);
+                    for (x, &y) in o.iter_mut().zip(s) {
+                        *x += v * y;
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A general pattern through [`ImplicitStep::from_pattern`] (reverse
+    /// Cuthill–McKee, threshold partial pivoting): a scrambled banded
+    /// matrix with small diagonal entries, so that rows must be exchanged.
+    /// The band solve equals a dense LU solve of the same `L` to 1e-13
+    /// relative (κ(L) is about 1e2 here), for 1, 8, 33 and 40
+    /// right-hand sides (every chunk width of the kernel).
+    #[test]
+    fn pivoted_band_lu_on_a_scrambled_pattern() {
+        let n = 60;
+        // a band of half-width 3 in the order i, scrambled by σ(i) = 17 i mod 60
+        let sigma = |i: usize| (17 * i) % n;
+        let mut cols: Vec<Vec<(usize, f64, f64)>> = vec![Vec::new(); n];
+        for i in 0..n {
+            for j in i.saturating_sub(3)..(i + 4).min(n) {
+                let a = if i == j {
+                    0.01
+                } else {
+                    ((i * 31 + j * 7) % 13) as f64 / 6.0 - 1.0
+                };
+                cols[sigma(j)].push((sigma(i), if i == j { 1.0 } else { 0.0 }, a));
+            }
+        }
+        let mut col_ptr = vec![0];
+        let (mut row_idx, mut e_val, mut a_val) = (Vec::new(), Vec::new(), Vec::new());
+        for c in &mut cols {
+            c.sort_by_key(|t| t.0);
+            for &(i, e, a) in c.iter() {
+                row_idx.push(i);
+                e_val.push(e);
+                a_val.push(a);
+            }
+            col_ptr.push(row_idx.len());
+        }
+        // h = 2 makes L = E - Ã: diagonal 0.99, off-diagonals up to 1.
+        let step = ImplicitStep::from_pattern(n, col_ptr, row_idx, e_val, a_val, 2.0, LuKind::Banded).unwrap();
+        let info = step.band_info().unwrap();
+        assert!(info.pivoting && info.row_exchanges, "{info:?}");
+        assert_eq!(info.components, 1);
+        assert!(
+            info.lower <= 6 && info.upper <= 6,
+            "RCM should find a narrow band: {info:?}"
+        );
+        let l = step.lhs_dense();
+        for c in [1, 8, 33, 40] {
+            let b = DMatrix::from_fn(n, c, |i, j| ((i * 5 + j * 3) % 11) as f64 - 5.0);
+            let mut x = b.clone();
+            let mut scratch = step.solve_scratch(c);
+            step.solve_in_place(
+                MatMut::from_column_major_slice_mut(x.as_mut_slice(), n, c),
+                &mut scratch,
+            );
+            // L is equilibrated: L x = S b
+            let sb = DMatrix::from_fn(n, c, |i, j| step.row_scale[i] * b[(i, j)]);
+            let want = l.clone().lu().solve(&sb).unwrap();
+            let err = (&x - &want).norm() / want.norm();
+            assert!(err <= 1e-13, "{c} right-hand sides: {err:.1e}");
+        }
     }
 }
