@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![forbid(unsafe_code)]
 
+mod blockdiag;
 mod config;
 pub mod contact;
 mod discretize;
@@ -15,6 +16,7 @@ mod speed;
 mod truth;
 pub mod whirl;
 
+pub use blockdiag::{BlockDiagSettings, BlockDiagonal, block_diagonalize, block_diagonalize_with};
 pub use config::{
     BeamElement, Bearing, ContactPlane, Disk, ExternalForce, Gravity, Rayleigh, RotorConfig, SlipVelocity,
     SpeedProfile, Unbalance,

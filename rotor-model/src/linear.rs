@@ -238,7 +238,7 @@ impl Linear {
 
 /// Index sets of the diagonal blocks of A that do not couple to each other
 /// (connected components of the pattern of A + Aᵀ), in increasing order.
-fn coupled_blocks(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
+pub(crate) fn coupled_blocks(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
     let n = a.nrows();
     let mut parent: Vec<usize> = (0..n).collect();
     fn root(p: &mut [usize], mut i: usize) -> usize {

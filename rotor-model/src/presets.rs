@@ -61,6 +61,35 @@ pub fn paper() -> RotorConfig {
     paper_with(Table1Reading::Steel)
 }
 
+/// [`paper`] with every element split into `refine` equal elements
+/// (8 · `refine` elements, 8 (8 · refine + 1) states): bearings on the end
+/// nodes, unbalance and contact on the middle node. The same refinement as
+/// `ekf::samples::refined_paper_config`, for the mesh sweeps of the benches
+/// and the block-diagonalisation tests. `refine` ≥ 1 (1 gives [`paper`]).
+pub fn paper_refined(refine: usize) -> RotorConfig {
+    let refine = refine.max(1);
+    let mut cfg = paper();
+    cfg.elements = cfg
+        .elements
+        .iter()
+        .flat_map(|e| {
+            let mut f = e.clone();
+            f.length /= refine as f64;
+            std::iter::repeat_n(f, refine)
+        })
+        .collect();
+    let mid = 4 * refine + 1;
+    cfg.bearings[0].node = 1;
+    cfg.bearings[1].node = 8 * refine + 1;
+    for u in &mut cfg.unbalance {
+        u.node = mid;
+    }
+    for c in &mut cfg.contacts {
+        c.node = mid;
+    }
+    cfg
+}
+
 /// The paper's rotor (Table 1, Section 4) with the chosen reading of E.
 ///
 /// - 8 elements of 437.5 mm (printed "m"; the shaft is 3.5 m long);
