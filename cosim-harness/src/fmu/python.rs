@@ -53,7 +53,10 @@ pub fn needs_libpython(generation_tool: Option<&str>, unpacked: &Path) -> bool {
     shared_libraries(unpacked, 0)
         .iter()
         .any(|lib| match std::fs::read(lib) {
-            Ok(bytes) => bytes.windows(13).any(|w| w == b"Py_Initialize"),
+            // A SIMD search: the FMU's own binary is some 20 MB, and a
+            // byte-by-byte `windows` scan of it was a tenth of a whole
+            // paper-forward run without estimators (issue 8).
+            Ok(bytes) => memchr::memmem::find(&bytes, b"Py_Initialize").is_some(),
             Err(_) => false,
         })
 }
@@ -168,4 +171,30 @@ fn ask(python: &Path) -> Result<PathBuf, String> {
         return Err(format!("its libpython {} does not exist", path.display()));
     }
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn libpython_is_found_by_name_in_a_nested_binary_only() {
+        let tmp = tempfile::tempdir().unwrap();
+        let nested = tmp.path().join("resources/inner/binaries/linux64");
+        std::fs::create_dir_all(&nested).unwrap();
+        let mut plain = vec![0u8; 1 << 20];
+        plain[4096..4096 + 12].copy_from_slice(b"Py_Initializ"); // one byte short
+        std::fs::write(tmp.path().join("Model.so"), &plain).unwrap();
+        assert!(!needs_libpython(Some("fmu-export 0.1.0"), tmp.path()));
+        assert!(needs_libpython(Some("PythonFMU 0.7.0"), tmp.path()));
+        // The name at the very end of a nested library, and in a file that
+        // is not a `.so`, which does not count.
+        std::fs::write(tmp.path().join("notes.txt"), b"Py_Initialize").unwrap();
+        assert!(!needs_libpython(None, tmp.path()));
+        let mut inner = vec![0u8; (1 << 20) + 3];
+        let n = inner.len();
+        inner[n - 13..].copy_from_slice(b"Py_Initialize");
+        std::fs::write(nested.join("Inner.so"), &inner).unwrap();
+        assert!(needs_libpython(None, tmp.path()));
+    }
 }
