@@ -364,10 +364,19 @@ impl Slave {
 
     /// `fmi2GetBoolean`.
     pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [bool]) -> Result<(), CallFailure> {
-        let mut raw = vec![0; vrs.len()];
-        self.call("fmi2GetBoolean", |i| i.get_boolean(vrs, &mut raw))?;
-        for (o, r) in out.iter_mut().zip(raw) {
-            *o = r != 0;
+        // The master reads the Booleans at every step: a few of them go
+        // through a buffer on the stack rather than a new Vec each time.
+        let mut small = [0; 16];
+        let mut large = Vec::new();
+        let raw: &mut [i32] = if vrs.len() <= small.len() {
+            &mut small[..vrs.len()]
+        } else {
+            large.resize(vrs.len(), 0);
+            &mut large
+        };
+        self.call("fmi2GetBoolean", |i| i.get_boolean(vrs, &mut *raw))?;
+        for (o, r) in out.iter_mut().zip(raw.iter()) {
+            *o = *r != 0;
         }
         Ok(())
     }
