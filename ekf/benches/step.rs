@@ -32,13 +32,22 @@ use ekf::{
 
 const GROUP: &str = "ekf_step";
 const ELEMENTS: [usize; 5] = [8, 16, 32, 64, 128];
-const BACKENDS: [&str; 4] = ["dense-nalgebra", "dense-faer", "structured-faer", "sparse-faer"];
+const BACKENDS: [&str; 5] = [
+    "dense-nalgebra",
+    "dense-faer",
+    "structured-faer",
+    "sparse-faer",
+    "sparse-banded",
+];
 
+/// One `ekf_step/<id>/<elements>` bench, `id` the back end's name unless
+/// given.
 fn bench_backend<B: Backend + Default>(
     group: &mut BenchmarkGroup<'_, WallTime>,
     elements: usize,
     problem: &ImplicitRotorProblem,
     zs: &[Vec<f64>],
+    id: Option<&str>,
 ) {
     let n = problem.setup.x0.len();
     let mut filter = Ekf::new(
@@ -48,7 +57,7 @@ fn bench_backend<B: Backend + Default>(
         B::default(),
     )
     .expect("valid sample problem");
-    let name = filter.backend_name();
+    let name = id.map_or_else(|| filter.backend_name(), str::to_string);
     let mut k = 0usize;
     group.bench_with_input(BenchmarkId::new(name, elements), &elements, |b, _| {
         b.iter(|| {
@@ -70,19 +79,113 @@ fn bench_step(c: &mut Criterion) {
         let problem =
             implicit_rotor_problem(elements / 8, ImplicitForm::Sparse, LuKind::Auto, 1).expect("valid rotor problem");
         let (_, zs) = simulate_implicit(&problem, 64, 2);
-        bench_backend::<DenseNalgebra>(&mut group, elements, &problem, &zs);
-        bench_backend::<DenseFaer>(&mut group, elements, &problem, &zs);
-        bench_backend::<StructuredFaer>(&mut group, elements, &problem, &zs);
-        bench_backend::<SparseFaer>(&mut group, elements, &problem, &zs);
+        bench_backend::<DenseNalgebra>(&mut group, elements, &problem, &zs, None);
+        bench_backend::<DenseFaer>(&mut group, elements, &problem, &zs, None);
+        bench_backend::<StructuredFaer>(&mut group, elements, &problem, &zs, None);
+        bench_backend::<SparseFaer>(&mut group, elements, &problem, &zs, None);
+        // The sparse back end on the band LU of the same L (same problem,
+        // same measurements; the step differs only by rounding).
+        let banded =
+            implicit_rotor_problem(elements / 8, ImplicitForm::Sparse, LuKind::Banded, 1).expect("valid rotor problem");
+        bench_backend::<SparseFaer>(&mut group, elements, &banded, &zs, Some("sparse-banded"));
     }
     group.finish();
 }
 
 const SOLVE_GROUP: &str = "lu_solve_n_rhs";
-const SOLVE_KINDS: [&str; 3] = ["sparse-simplicial", "sparse-supernodal", "dense-lu"];
+/// The kinds of `lu_solve_n_rhs`, see [`bench_solve`].
+const SOLVE_KINDS: [&str; 7] = [
+    "sparse-simplicial",
+    "sparse-supernodal",
+    "simplicial-natural",
+    "simplicial-band-order",
+    "banded",
+    "banded-kernel",
+    "dense-lu",
+];
 
-/// `L⁻¹ B`, `B` dense `n × n`, at 128 elements (n = 1034).
-fn bench_solve(c: &mut Criterion) {
+/// A faer simplicial LU of `a` with a given column order (the low-level
+/// API: faer's `SymbolicLu` always orders by COLAMD).
+struct SimplicialWithOrder {
+    lu: faer::sparse::linalg::lu::simplicial::SimplicialLu<usize, f64>,
+    row_fwd: Vec<usize>,
+    row_inv: Vec<usize>,
+    col_fwd: Vec<usize>,
+    col_inv: Vec<usize>,
+}
+
+impl SimplicialWithOrder {
+    fn new(a: faer::sparse::SparseColMatRef<'_, usize, f64>, col_fwd: Vec<usize>) -> Self {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::sparse::linalg::lu::simplicial;
+        let n = a.nrows();
+        let mut col_inv = vec![0; n];
+        for (p, &i) in col_fwd.iter().enumerate() {
+            col_inv[i] = p;
+        }
+        let mut this = Self {
+            lu: simplicial::SimplicialLu::new(),
+            row_fwd: vec![0; n],
+            row_inv: vec![0; n],
+            col_fwd,
+            col_inv,
+        };
+        let mut mem = MemBuffer::new(simplicial::factorize_simplicial_numeric_lu_scratch::<usize, f64>(n, n));
+        simplicial::factorize_simplicial_numeric_lu(
+            &mut this.row_fwd,
+            &mut this.row_inv,
+            &mut this.lu,
+            a,
+            faer::perm::PermRef::new_checked(&this.col_fwd, &this.col_inv, n),
+            MemStack::new(&mut mem),
+        )
+        .expect("non-singular");
+        this
+    }
+
+    /// Flops of one solve per right-hand side: a multiply and a subtraction
+    /// per off-diagonal entry of L and U, one division per diagonal entry.
+    fn flops_per_rhs(&self) -> usize {
+        let off = |m: faer::sparse::SparseColMatRef<'_, usize, f64>| {
+            (0..m.ncols())
+                .map(|j| m.row_idx_of_col_raw(j).iter().filter(|&&i| i != j).count())
+                .sum::<usize>()
+        };
+        let n = self.row_fwd.len();
+        2 * (off(self.lu.l_factor_unsorted()) + off(self.lu.u_factor_unsorted())) + n
+    }
+
+    fn solve(&self, x: faer::MatMut<'_, f64>, mem: &mut faer::dyn_stack::MemBuffer) {
+        let n = self.row_fwd.len();
+        self.lu.solve_in_place_with_conj(
+            faer::perm::PermRef::new_checked(&self.row_fwd, &self.row_inv, n),
+            faer::perm::PermRef::new_checked(&self.col_fwd, &self.col_inv, n),
+            faer::Conj::No,
+            x,
+            faer::Par::Seq,
+            faer::dyn_stack::MemStack::new(mem),
+        );
+    }
+}
+
+/// `L⁻¹ B`, `B` dense `n × n`, at 128 elements (n = 1034), `L` the
+/// equilibrated trapezoidal `E - h/2 Ã` at 1 ms:
+///
+/// - `sparse-simplicial`, `sparse-supernodal`: faer's `SymbolicLu` (COLAMD
+///   column order) forced simplicial or supernodal, `B` column-major;
+/// - `simplicial-natural`, `simplicial-band-order`: faer's simplicial LU
+///   with the natural order `[d; ḋ; k_s, μ]` and with the band order of
+///   [`LuKind::Banded`] as column orders;
+/// - `banded`: [`LuKind::Banded`], `B` stored by rows, with the row
+///   scaling and the permutations in and out
+///   ([`ImplicitStep::solve_rows_in_place`]);
+/// - `banded-kernel`: the band solve alone, `B` already permuted
+///   ([`ImplicitStep::solve_band_rows_in_place`], what the predict runs);
+/// - `dense-lu`: faer's dense partial-pivoting LU of the same `L`.
+///
+/// Returns the flops per right-hand side of each kind (counted from the
+/// factors) for the throughput column of the printed table.
+fn bench_solve(c: &mut Criterion) -> Vec<(&'static str, usize)> {
     let rotor = rotor_model::Rotor::new(ekf::samples::refined_paper_config(16)).expect("valid rotor");
     let step = |kind| {
         ImplicitStep::from_second_order(rotor.mass(), rotor.stiffness(), rotor.damping(), 1e-3, 2, kind)
@@ -90,7 +193,18 @@ fn bench_solve(c: &mut Criterion) {
     };
     let simplicial = step(LuKind::Simplicial);
     let supernodal = step(LuKind::Supernodal);
+    let banded = step(LuKind::Banded);
     let n = simplicial.dim();
+    let a = simplicial.lhs_sparse();
+    let colamd = faer::sparse::linalg::lu::factorize_symbolic_lu(a.symbolic(), Default::default())
+        .expect("symbolic LU")
+        .col_perm()
+        .arrays()
+        .0
+        .to_vec();
+    let with_colamd = SimplicialWithOrder::new(a, colamd);
+    let natural = SimplicialWithOrder::new(a, (0..n).collect());
+    let band_order = SimplicialWithOrder::new(a, banded.band_order().expect("banded").to_vec());
     let b = faer::Mat::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 13) % 17) as f64 - 8.0);
     let mut x = b.clone();
     let mut group = c.benchmark_group(SOLVE_GROUP);
@@ -108,10 +222,40 @@ fn bench_solve(c: &mut Criterion) {
             })
         });
     }
+    let mut mem = faer::dyn_stack::MemBuffer::new(faer::sparse::linalg::lu::simplicial::solve_in_place_scratch::<
+        usize,
+        f64,
+    >(n, n, faer::Par::Seq));
+    for (name, s) in [(SOLVE_KINDS[2], &natural), (SOLVE_KINDS[3], &band_order)] {
+        group.bench_function(BenchmarkId::new(name, 128), |bch| {
+            bch.iter(|| {
+                x.copy_from(&b);
+                s.solve(x.as_mut(), &mut mem);
+                black_box(x[(0, 0)])
+            })
+        });
+    }
+    // B by rows: the same values, row i of all right-hand sides contiguous.
+    let rows: Vec<f64> = (0..n * n).map(|k| b[(k / n, k % n)]).collect();
+    let mut y = rows.clone();
+    group.bench_function(BenchmarkId::new(SOLVE_KINDS[4], 128), |bch| {
+        bch.iter(|| {
+            y.copy_from_slice(&rows);
+            banded.solve_rows_in_place(&mut y, n);
+            black_box(y[0])
+        })
+    });
+    group.bench_function(BenchmarkId::new(SOLVE_KINDS[5], 128), |bch| {
+        bch.iter(|| {
+            y.copy_from_slice(&rows);
+            banded.solve_band_rows_in_place(&mut y, n);
+            black_box(y[0])
+        })
+    });
     let l = simplicial.lhs_dense();
     let dense = faer::Mat::<f64>::from_fn(n, n, |i, j| l[(i, j)]);
     let lu = dense.partial_piv_lu();
-    group.bench_function(BenchmarkId::new(SOLVE_KINDS[2], 128), |bch| {
+    group.bench_function(BenchmarkId::new(SOLVE_KINDS[6], 128), |bch| {
         bch.iter(|| {
             x.copy_from(&b);
             faer::linalg::solvers::SolveCore::solve_in_place_with_conj(&lu, faer::Conj::No, x.as_mut());
@@ -119,6 +263,44 @@ fn bench_solve(c: &mut Criterion) {
         })
     });
     group.finish();
+    // The same answers: each kind against the dense LU (relative).
+    let mut want = b.clone();
+    faer::linalg::solvers::SolveCore::solve_in_place_with_conj(&lu, faer::Conj::No, want.as_mut());
+    let rel = |got: &faer::Mat<f64>| (got - &want).norm_l2() / want.norm_l2();
+    for (name, s) in [
+        ("simplicial (COLAMD)", &with_colamd),
+        ("natural", &natural),
+        ("band order", &band_order),
+    ] {
+        let mut t = b.clone();
+        s.solve(t.as_mut(), &mut mem);
+        println!("{name}: relative difference from the dense LU {:.1e}", rel(&t));
+    }
+    // `solve_rows_in_place` solves with `E - h/2 Ã` (the row scaling
+    // included), as faer's `solve_in_place`: compared with the latter.
+    let mut t = rows.clone();
+    banded.solve_rows_in_place(&mut t, n);
+    let t = faer::Mat::<f64>::from_fn(n, n, |i, j| t[i * n + j]);
+    let mut want = b.clone();
+    let mut scratch = simplicial.solve_scratch(n);
+    simplicial.solve_in_place(want.as_mut(), &mut scratch);
+    println!(
+        "banded: relative difference from faer's simplicial LU {:.1e}",
+        (&t - &want).norm_l2() / want.norm_l2()
+    );
+    let info = banded.band_info().expect("banded");
+    println!("banded: {info:?}");
+    vec![
+        (SOLVE_KINDS[0], with_colamd.flops_per_rhs()),
+        // the supernodal factors have the same column order; their useful
+        // flops are counted as the simplicial ones (padding not counted)
+        (SOLVE_KINDS[1], with_colamd.flops_per_rhs()),
+        (SOLVE_KINDS[2], natural.flops_per_rhs()),
+        (SOLVE_KINDS[3], band_order.flops_per_rhs()),
+        (SOLVE_KINDS[4], info.solve_flops_per_rhs),
+        (SOLVE_KINDS[5], info.solve_flops_per_rhs),
+        (SOLVE_KINDS[6], 2 * n * n - n),
+    ]
 }
 
 /// Criterion's output folder, found the way criterion finds it.
@@ -150,7 +332,7 @@ fn median_in(home: &Path, group: &str, backend: &str, elements: usize) -> Option
     Some(json["median"]["point_estimate"].as_f64()? * 1e-9)
 }
 
-fn print_table() {
+fn print_table(flops: &[(&str, usize)]) {
     let Some(home) = criterion_home() else {
         return;
     };
@@ -178,11 +360,17 @@ fn print_table() {
         "\nL⁻¹ B with a dense n × n B, 128 elements (n = {}):\n",
         mesh_state_dim(128)
     );
-    println!("| solver | median | vs dense LU |\n|---|---:|---:|");
-    let dense = median_in(&home, SOLVE_GROUP, SOLVE_KINDS[2], 128);
-    for k in SOLVE_KINDS {
+    println!("| solver | median | vs dense LU | flops per right-hand side | GFLOP/s |\n|---|---:|---:|---:|---:|");
+    let n = mesh_state_dim(128);
+    let dense = median_in(&home, SOLVE_GROUP, "dense-lu", 128);
+    for &(k, f) in flops {
         if let (Some(t), Some(t0)) = (median_in(&home, SOLVE_GROUP, k, 128), dense) {
-            println!("| {k} | {} | {:.2}× |", fmt_time(t), t0 / t);
+            println!(
+                "| {k} | {} | {:.2}× | {f} | {:.2} |",
+                fmt_time(t),
+                t0 / t,
+                (f * n) as f64 / t * 1e-9
+            );
         }
     }
 }
@@ -203,9 +391,9 @@ fn main() {
     faer::set_global_parallelism(faer::Par::Seq);
     let mut criterion = Criterion::default().configure_from_args();
     bench_step(&mut criterion);
-    bench_solve(&mut criterion);
+    let flops = bench_solve(&mut criterion);
     criterion.final_summary();
-    print_table();
+    print_table(&flops);
     if let (Some(path), Some(home)) = (std::env::var_os("EKF_STEP_PNG"), criterion_home()) {
         match plot(&home, Path::new(&path)) {
             Ok(()) => println!("\nwrote {}", Path::new(&path).display()),
@@ -259,6 +447,8 @@ fn plot(home: &Path, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
         RGBColor(255, 127, 14),
         RGBColor(44, 160, 44),
         RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
     ];
     for ((name, pts), colour) in series.iter().zip(colours) {
         let style = ShapeStyle::from(&colour).stroke_width(2);

@@ -585,6 +585,18 @@ impl ImplicitStep {
         }
     }
 
+    /// The band kernel alone: `b ← (Π L Πᵀ)⁻¹ b` with the equilibrated
+    /// `L`, `b` already in band order and scaled (`n` rows of `ncols`
+    /// values); what [`ImplicitStep::solve_rows_in_place`] runs between its
+    /// permutations, and what the predict runs (for the study's kernel
+    /// timing, `lu_solve_n_rhs/banded-kernel`).
+    ///
+    /// # Panics
+    /// If the kind is not [`LuKind::Banded`] or `b.len() != n ncols`.
+    pub fn solve_band_rows_in_place(&self, b: &mut [f64], ncols: usize) {
+        self.banded.as_ref().expect("LuKind::Banded").lu.solve_rows(b, ncols);
+    }
+
     /// Scratch size for [`ImplicitStep::solve_in_place`] with `ncols`
     /// right-hand sides.
     pub fn solve_scratch(&self, ncols: usize) -> MemBuffer {
@@ -1181,40 +1193,52 @@ mod band {
         #[inline(always)]
         fn with_simd<S: pulp::Simd>(self, _simd: S) {
             let Self { lu, b, ncols } = self;
+            // Each chunk of columns is swept in a contiguous panel (n rows
+            // of W): the sweeps then run on consecutive addresses in L2
+            // instead of one 4 kB page per row. The forward sweep reads the
+            // chunk from `b` and writes the panel, the back sweep writes
+            // both, so the panel costs no extra pass.
+            let mut panel = vec![0.0; lu.n * CHUNK.min(ncols)];
             let mut c0 = 0;
-            while c0 + CHUNK <= ncols {
-                sweep::<CHUNK>(lu, b, ncols, c0);
-                c0 += CHUNK;
-            }
-            while c0 + TAIL <= ncols {
-                sweep::<TAIL>(lu, b, ncols, c0);
-                c0 += TAIL;
-            }
             while c0 < ncols {
-                sweep::<1>(lu, b, ncols, c0);
-                c0 += 1;
+                if c0 + CHUNK <= ncols {
+                    sweep::<CHUNK>(lu, b, ncols, c0, &mut panel);
+                    c0 += CHUNK;
+                } else if c0 + TAIL <= ncols {
+                    sweep::<TAIL>(lu, b, ncols, c0, &mut panel);
+                    c0 += TAIL;
+                } else {
+                    sweep::<1>(lu, b, ncols, c0, &mut panel);
+                    c0 += 1;
+                }
             }
         }
     }
 
-    /// Forward and back substitution on columns `c0 .. c0 + W`.
+    /// Forward and back substitution on columns `c0 .. c0 + W` of `b`
+    /// (`n` rows of `ncols`), through `panel` (`n W` values or more).
     #[inline(always)]
-    fn sweep<const W: usize>(lu: &BandLu, b: &mut [f64], ncols: usize, c0: usize) {
+    fn sweep<const W: usize>(lu: &BandLu, b: &mut [f64], ncols: usize, c0: usize, panel: &mut [f64]) {
         let (n, kl, ku) = (lu.n, lu.kl, lu.ku);
-        let row = |i: usize| i * ncols + c0;
+        let src = |i: usize| i * ncols + c0;
+        let at = |i: usize| i * W;
         if lu.swapped {
             // Column form, exchanges interleaved (LAPACK gbtrs).
+            for i in 0..n {
+                let (d, s) = (at(i), src(i));
+                panel[d..d + W].copy_from_slice(&b[s..s + W]);
+            }
             for j in 0..n {
                 let p = lu.piv[j];
                 if p != j {
                     for l in 0..W {
-                        b.swap(row(j) + l, row(p) + l);
+                        panel.swap(at(j) + l, at(p) + l);
                     }
                 }
-                let xj: [f64; W] = b[row(j)..row(j) + W].try_into().expect("W values");
+                let xj: [f64; W] = panel[at(j)..at(j) + W].try_into().expect("W values");
                 for t in 0..kl.min(n - 1 - j) {
                     let m = lu.lcol[j * kl + t];
-                    let bi = &mut b[row(j + 1 + t)..row(j + 1 + t) + W];
+                    let bi = &mut panel[at(j + 1 + t)..at(j + 1 + t) + W];
                     for l in 0..W {
                         bi[l] -= m * xj[l];
                     }
@@ -1224,24 +1248,24 @@ mod band {
             // Row form: the same subtractions in the same order, each row
             // accumulated in registers and written once.
             for i in 0..n {
-                let mut acc: [f64; W] = b[row(i)..row(i) + W].try_into().expect("W values");
+                let mut acc: [f64; W] = b[src(i)..src(i) + W].try_into().expect("W values");
                 let t0 = kl - i.min(kl);
                 for t in t0..kl {
                     let m = lu.lrow[i * kl + t];
                     let k = i + t - kl;
-                    let bk = &b[row(k)..row(k) + W];
+                    let bk = &panel[at(k)..at(k) + W];
                     for l in 0..W {
                         acc[l] -= m * bk[l];
                     }
                 }
-                b[row(i)..row(i) + W].copy_from_slice(&acc);
+                panel[at(i)..at(i) + W].copy_from_slice(&acc);
             }
         }
         for i in (0..n).rev() {
-            let mut acc: [f64; W] = b[row(i)..row(i) + W].try_into().expect("W values");
+            let mut acc: [f64; W] = panel[at(i)..at(i) + W].try_into().expect("W values");
             for t in 1..=ku.min(n - 1 - i) {
                 let m = lu.u[i * ku + t - 1];
-                let bk = &b[row(i + t)..row(i + t) + W];
+                let bk = &panel[at(i + t)..at(i + t) + W];
                 for l in 0..W {
                     acc[l] -= m * bk[l];
                 }
@@ -1250,7 +1274,8 @@ mod band {
             for v in &mut acc {
                 *v *= d;
             }
-            b[row(i)..row(i) + W].copy_from_slice(&acc);
+            panel[at(i)..at(i) + W].copy_from_slice(&acc);
+            b[src(i)..src(i) + W].copy_from_slice(&acc);
         }
     }
 
