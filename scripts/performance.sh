@@ -45,6 +45,7 @@ run cargo bench -p rotor-model --bench truth -- 'truth_paper_5s_10us|truth_runup
 run cargo bench -p ekf --bench estimator -- estimator_step 2>&1 | tee "$OUT/bench_estimator.txt" | grep -E 'time:' || true
 EKF_STEP_PNG="$ROOT/docs/ekf_step_vs_mesh.png" run cargo bench -p ekf --bench step 2>&1 | tee "$OUT/bench_step.txt" | grep -E 'time:|wrote' || true
 run cargo bench -p fmu-export --bench fmi_overhead 2>&1 | tee "$OUT/bench_fmi.txt" | grep -E 'time:' || true
+run cargo bench -p cosim-harness --bench scenario 2>&1 | tee "$OUT/bench_scenario.txt" | grep -E 'time:' || true
 
 fi  # ONLY_TAIL: rerun only the scenario timing, the profile and the report
 
