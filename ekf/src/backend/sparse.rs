@@ -559,20 +559,9 @@ impl ImplicitStep {
         let n = self.n;
         assert_eq!(b.len(), n * ncols, "n rows of ncols values");
         if let Some(band) = &self.banded {
-            let mut t = vec![0.0; n * ncols];
-            for (p, &i) in band.order.iter().enumerate() {
-                let s = self.row_scale[i];
-                for (x, &y) in t[p * ncols..(p + 1) * ncols]
-                    .iter_mut()
-                    .zip(&b[i * ncols..(i + 1) * ncols])
-                {
-                    *x = s * y;
-                }
-            }
-            band.lu.solve_rows(&mut t, ncols);
-            for (p, &i) in band.order.iter().enumerate() {
-                b[i * ncols..(i + 1) * ncols].copy_from_slice(&t[p * ncols..(p + 1) * ncols]);
-            }
+            // Π and S are applied inside the sweeps (the forward sweep reads
+            // row `order[p]` scaled, the back sweep writes it): no extra pass.
+            band.lu.solve_rows_with(b, ncols, Some((&band.order, &self.row_scale)));
         } else {
             let mut t = faer::Mat::<f64>::from_fn(n, ncols, |i, j| b[i * ncols + j]);
             let mut scratch = self.solve_scratch(ncols);
@@ -618,19 +607,21 @@ impl ImplicitStep {
     /// `b ← L⁻¹ b` with the equilibrated `L = S (E - h/2 Ã)`.
     fn solve_scaled_in_place(&self, b: MatMut<'_, f64>, scratch: &mut MemBuffer) {
         if let Some(band) = &self.banded {
-            // Columns to rows (permuted), the band solve, and back.
+            // Columns to rows, the band solve (permutation inside; b is
+            // already scaled), and back.
             let mut b = b;
             let (n, c) = (self.n, b.ncols());
             let mut t = vec![0.0; n * c];
-            for (p, &i) in band.order.iter().enumerate() {
-                for j in 0..c {
-                    t[p * c + j] = b[(i, j)];
+            for (i, r) in t.chunks_exact_mut(c).enumerate() {
+                for (j, v) in r.iter_mut().enumerate() {
+                    *v = b[(i, j)];
                 }
             }
-            band.lu.solve_rows(&mut t, c);
-            for (p, &i) in band.order.iter().enumerate() {
-                for j in 0..c {
-                    b[(i, j)] = t[p * c + j];
+            let ones = vec![1.0; n];
+            band.lu.solve_rows_with(&mut t, c, Some((&band.order, &ones)));
+            for (i, r) in t.chunks_exact(c).enumerate() {
+                for (j, &v) in r.iter().enumerate() {
+                    b[(i, j)] = v;
                 }
             }
             return;
@@ -1176,8 +1167,20 @@ mod band {
         /// `b ← (Π L Πᵀ)⁻¹ b`, `b` holding `n` rows of `ncols` values each
         /// (row `i` at `b[i ncols..(i + 1) ncols]`).
         pub(super) fn solve_rows(&self, b: &mut [f64], ncols: usize) {
+            self.solve_rows_with(b, ncols, None);
+        }
+
+        /// As [`BandLu::solve_rows`] with `b` in the original order and
+        /// scaling: `b ← Πᵀ (Π L Πᵀ)⁻¹ Π S b` for `perm = (order, S)`
+        /// (position `p` reads row `order[p]` times `S[order[p]]`).
+        pub(super) fn solve_rows_with(&self, b: &mut [f64], ncols: usize, perm: Option<(&[usize], &[f64])>) {
             assert_eq!(b.len(), self.n * ncols, "right-hand sides: n rows of ncols");
-            pulp::Arch::new().dispatch(Solve { lu: self, b, ncols });
+            pulp::Arch::new().dispatch(Solve {
+                lu: self,
+                b,
+                ncols,
+                perm,
+            });
         }
     }
 
@@ -1185,6 +1188,7 @@ mod band {
         lu: &'a BandLu,
         b: &'a mut [f64],
         ncols: usize,
+        perm: Option<(&'a [usize], &'a [f64])>,
     }
 
     impl pulp::WithSimd for Solve<'_> {
@@ -1192,7 +1196,7 @@ mod band {
 
         #[inline(always)]
         fn with_simd<S: pulp::Simd>(self, _simd: S) {
-            let Self { lu, b, ncols } = self;
+            let Self { lu, b, ncols, perm } = self;
             // Each chunk of columns is swept in a contiguous panel (n rows
             // of W): the sweeps then run on consecutive addresses in L2
             // instead of one 4 kB page per row. The forward sweep reads the
@@ -1202,13 +1206,13 @@ mod band {
             let mut c0 = 0;
             while c0 < ncols {
                 if c0 + CHUNK <= ncols {
-                    sweep::<CHUNK>(lu, b, ncols, c0, &mut panel);
+                    sweep::<CHUNK>(lu, b, ncols, c0, &mut panel, perm);
                     c0 += CHUNK;
                 } else if c0 + TAIL <= ncols {
-                    sweep::<TAIL>(lu, b, ncols, c0, &mut panel);
+                    sweep::<TAIL>(lu, b, ncols, c0, &mut panel, perm);
                     c0 += TAIL;
                 } else {
-                    sweep::<1>(lu, b, ncols, c0, &mut panel);
+                    sweep::<1>(lu, b, ncols, c0, &mut panel, perm);
                     c0 += 1;
                 }
             }
@@ -1216,17 +1220,36 @@ mod band {
     }
 
     /// Forward and back substitution on columns `c0 .. c0 + W` of `b`
-    /// (`n` rows of `ncols`), through `panel` (`n W` values or more).
+    /// (`n` rows of `ncols`), through `panel` (`n W` values or more); with
+    /// `perm = (order, scale)` position `p` is row `order[p]` of `b`,
+    /// scaled by `scale[order[p]]` on the way in.
     #[inline(always)]
-    fn sweep<const W: usize>(lu: &BandLu, b: &mut [f64], ncols: usize, c0: usize, panel: &mut [f64]) {
+    fn sweep<const W: usize>(
+        lu: &BandLu,
+        b: &mut [f64],
+        ncols: usize,
+        c0: usize,
+        panel: &mut [f64],
+        perm: Option<(&[usize], &[f64])>,
+    ) {
         let (n, kl, ku) = (lu.n, lu.kl, lu.ku);
-        let src = |i: usize| i * ncols + c0;
+        let src = |i: usize| perm.map_or(i, |(o, _)| o[i]) * ncols + c0;
+        let load = |b: &[f64], i: usize| -> [f64; W] {
+            let mut v: [f64; W] = b[src(i)..src(i) + W].try_into().expect("W values");
+            if let Some((o, s)) = perm {
+                let s = s[o[i]];
+                for x in &mut v {
+                    *x *= s;
+                }
+            }
+            v
+        };
         let at = |i: usize| i * W;
         if lu.swapped {
             // Column form, exchanges interleaved (LAPACK gbtrs).
             for i in 0..n {
-                let (d, s) = (at(i), src(i));
-                panel[d..d + W].copy_from_slice(&b[s..s + W]);
+                let d = at(i);
+                panel[d..d + W].copy_from_slice(&load(b, i));
             }
             for j in 0..n {
                 let p = lu.piv[j];
@@ -1248,7 +1271,7 @@ mod band {
             // Row form: the same subtractions in the same order, each row
             // accumulated in registers and written once.
             for i in 0..n {
-                let mut acc: [f64; W] = b[src(i)..src(i) + W].try_into().expect("W values");
+                let mut acc = load(b, i);
                 let t0 = kl - i.min(kl);
                 for t in t0..kl {
                     let m = lu.lrow[i * kl + t];
