@@ -6,7 +6,8 @@
 //!
 //! The group `estimator_step` times single steps in contact (from sample
 //! 700 on), per configuration and back end: the figure compared with
-//! filterpy in `docs/performance.md`.
+//! filterpy in `docs/performance.md`. `modal/<configuration>` is the same
+//! filter with `coordinates = "modal"` on `ModalBackend`.
 //!
 //! `cargo bench -p ekf --bench estimator`
 
@@ -16,7 +17,10 @@ use std::time::Duration;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use ekf::scenario::TruthRun;
 use ekf::scenario::{run_estimator, truth_run};
-use ekf::{Backend, ContactForceEstimator, DenseFaer, DenseNalgebra, EstimatorSettings, StructuredFaer};
+use ekf::{
+    Backend, ContactForceEstimator, Coordinates, DenseFaer, DenseNalgebra, EstimatorSettings, ModalBackend,
+    StructuredFaer,
+};
 use rotor_model::{Rotor, TruthSettings, presets};
 
 fn bench_estimator(c: &mut Criterion) {
@@ -98,6 +102,14 @@ fn bench_step(c: &mut Criterion) {
         });
         group.bench_function(BenchmarkId::new("dense-nalgebra", name), |b| {
             b.iter_custom(|iters| time_steps::<DenseNalgebra>(&rotor, &settings, &run, iters))
+        });
+        // The same filter in modal coordinates on the modal back end.
+        let modal = EstimatorSettings {
+            coordinates: Coordinates::Modal,
+            ..settings.clone()
+        };
+        group.bench_function(BenchmarkId::new("modal", name), |b| {
+            b.iter_custom(|iters| time_steps::<ModalBackend>(&rotor, &modal, &run, iters))
         });
     }
     group.finish();

@@ -8,9 +8,62 @@ use rotor_model::contact::contact_force;
 use rotor_model::fe::{dof_x, dof_y};
 
 use crate::constrained::{CovarianceCorrection, ParameterProjection, ProjectionStats};
+use crate::model::{MeasurementModel, MeasurementStructure};
 use crate::rotor_process::RotorProcess;
-use crate::settings::{BoundEnforcement, EstimatorSettings};
-use crate::{Backend, Ekf, EkfError, FilterSetup, SelectionMeasurement, StateBound, StepStatus, StructuredFaer};
+use crate::settings::{BoundEnforcement, Coordinates, EstimatorSettings};
+use crate::{
+    Backend, Ekf, EkfError, FilterSetup, LinearMeasurement, SelectionMeasurement, StateBound, StepStatus,
+    StructuredFaer,
+};
+
+/// The displacement sensors of the estimator: a selection of the state in
+/// physical coordinates (eq. 32), `m` dense rows of `S = blockdiag(T, I)` in
+/// modal ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorMeasurement {
+    selection: SelectionMeasurement,
+    /// `H` in modal coordinates.
+    modal: Option<LinearMeasurement>,
+}
+
+impl SensorMeasurement {
+    /// The measured physical state indices (`y, x` of each sensor node).
+    pub fn indices(&self) -> &[usize] {
+        self.selection.indices()
+    }
+
+    /// The dense `H` of modal coordinates (`None` in physical ones).
+    pub fn modal_matrix(&self) -> Option<&DMatrix<f64>> {
+        self.modal.as_ref().map(LinearMeasurement::matrix)
+    }
+}
+
+impl MeasurementModel for SensorMeasurement {
+    fn state_dim(&self) -> usize {
+        self.selection.state_dim()
+    }
+    fn measurement_dim(&self) -> usize {
+        self.selection.measurement_dim()
+    }
+    fn structure(&self) -> MeasurementStructure {
+        match &self.modal {
+            None => self.selection.structure(),
+            Some(h) => h.structure(),
+        }
+    }
+    fn predict(&self, x: &DVector<f64>, z: &mut DVector<f64>) {
+        match &self.modal {
+            None => self.selection.predict(x, z),
+            Some(h) => h.predict(x, z),
+        }
+    }
+    fn jacobian(&self, x: &DVector<f64>, h: &mut DMatrix<f64>) {
+        match &self.modal {
+            None => self.selection.jacobian(x, h),
+            Some(m) => m.jacobian(x, h),
+        }
+    }
+}
 
 /// The estimate at one contact plane.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,9 +86,15 @@ pub struct ContactEstimate {
 
 /// The contact-force estimator: [`RotorProcess`] and the sensor selection
 /// in an [`Ekf`] on back end `B` (default: [`StructuredFaer`]).
+///
+/// With `coordinates = "modal"` the filter runs on `ζ_m = S⁻¹ ζ`
+/// (`S = blockdiag(T, I)`); [`Self::filter`] then holds modal state and
+/// covariance, while [`Self::state`], [`Self::covariance`] and
+/// [`Self::contact_estimates`] are physical. Use [`crate::ModalBackend`]
+/// with it: other back ends take its Jacobian as dense.
 #[derive(Debug)]
 pub struct ContactForceEstimator<B: Backend = StructuredFaer> {
-    filter: Ekf<RotorProcess, SelectionMeasurement, B>,
+    filter: Ekf<RotorProcess, SensorMeasurement, B>,
     settings: EstimatorSettings,
     channels: Vec<String>,
     /// The P-metric projection replacing the clamp (`bound_enforcement`).
@@ -88,13 +147,21 @@ impl<B: Backend> ContactForceEstimator<B> {
             x0[i] = settings.initial_ks;
             x0[i + 1] = settings.initial_mu;
         }
+        let (p0, q) = (DMatrix::from_diagonal(&p0), DMatrix::from_diagonal(&q));
+        // In modal coordinates: x̂₀ = S⁻¹ x̂₀, P0 = S⁻¹ P0 S⁻ᵀ, Q = S⁻¹ Q S⁻ᵀ
+        // (dense), H = rows of S.
         let setup = FilterSetup {
-            x0,
-            p0: DMatrix::from_diagonal(&p0),
-            q: DMatrix::from_diagonal(&q),
+            x0: process.state_from_physical(&x0),
+            p0: process.covariance_transform(&p0, false),
+            q: process.covariance_transform(&q, false),
             r: DMatrix::identity(m, m) * settings.sigma_r.powi(2),
         };
-        let measurement = SelectionMeasurement::new(n, indices);
+        let modal = (settings.coordinates == Coordinates::Modal)
+            .then(|| LinearMeasurement::new(process.sensor_matrix(&indices)));
+        let measurement = SensorMeasurement {
+            selection: SelectionMeasurement::new(n, indices),
+            modal,
+        };
         let mut filter = Ekf::new(process, measurement, setup, backend)?;
         filter.set_nis_gate(settings.nis_gate_threshold(), settings.nis_gate_max_run)?;
         let mut projection = None;
@@ -184,9 +251,24 @@ impl<B: Backend> ContactForceEstimator<B> {
         &self.settings
     }
 
-    /// The underlying filter (state, covariance, innovation, NIS, stats).
-    pub fn filter(&self) -> &Ekf<RotorProcess, SelectionMeasurement, B> {
+    /// The underlying filter (state, covariance, innovation, NIS, stats),
+    /// in the coordinates of the settings.
+    pub fn filter(&self) -> &Ekf<RotorProcess, SensorMeasurement, B> {
         &self.filter
+    }
+
+    /// The estimate `ζ̂ = [η̂; k̂_s; μ̂; …]` in physical coordinates (for
+    /// modal ones `S ζ̂_m`, `O(n²)`).
+    pub fn state(&self) -> DVector<f64> {
+        self.filter.process().state_to_physical(self.filter.state())
+    }
+
+    /// The error covariance in physical coordinates (for modal ones
+    /// `S P_m Sᵀ`, `O(n³)`).
+    pub fn covariance(&self) -> DMatrix<f64> {
+        self.filter
+            .process()
+            .covariance_transform(self.filter.covariance(), true)
     }
 
     /// Estimates at every contact plane from the current `ζ̂` (eqs. 34, 35

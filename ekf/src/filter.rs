@@ -213,10 +213,44 @@ pub struct Ekf<P, M, B> {
 }
 
 fn first_non_finite_vec(v: &DVector<f64>) -> Option<(usize, f64)> {
+    if crate::linalg::simd::all_finite(v.as_slice()) {
+        return None;
+    }
     v.iter().enumerate().find(|(_, x)| !x.is_finite()).map(|(i, &x)| (i, x))
 }
 
+/// `K ← U L⁻ᵀ L⁻¹` for `S = L Lᵀ`: row `i` of `K` is
+/// `cholesky_solve_in_place(L, U[i, :])`, with the same operations in the
+/// same order, computed one column of `K` at a time over all rows.
+fn gain_from_cholesky(u: &DMatrix<f64>, l: &DMatrix<f64>, k: &mut DMatrix<f64>) {
+    use crate::linalg::simd::{div, sub_scaled};
+    let (n, m) = u.shape();
+    k.copy_from(u);
+    let ks = k.as_mut_slice();
+    // forward: y_c = (u_c - Σ_{j<c} L[c, j] y_j) / L[c, c]
+    for c in 0..m {
+        let (done, rest) = ks.split_at_mut(c * n);
+        let col = &mut rest[..n];
+        for j in 0..c {
+            sub_scaled(col, l[(c, j)], &done[j * n..(j + 1) * n]);
+        }
+        div(col, l[(c, c)]);
+    }
+    // backward: x_c = (y_c - Σ_{j>c} L[j, c] x_j) / L[c, c]
+    for c in (0..m).rev() {
+        let (head, done) = ks.split_at_mut((c + 1) * n);
+        let col = &mut head[c * n..];
+        for j in c + 1..m {
+            sub_scaled(col, l[(j, c)], &done[(j - c - 1) * n..(j - c) * n]);
+        }
+        div(col, l[(c, c)]);
+    }
+}
+
 fn first_non_finite_mat(a: &DMatrix<f64>) -> Option<(usize, usize, f64)> {
+    if crate::linalg::simd::all_finite(a.as_slice()) {
+        return None;
+    }
     let n = a.nrows();
     a.as_slice()
         .iter()
@@ -525,16 +559,11 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 }
             }
         }
-        // K = U S⁻¹ (eq. 40), row by row.
-        for i in 0..n {
-            for c in 0..m {
-                self.solve_buf[c] = self.u[(i, c)];
-            }
-            cholesky_solve_in_place(&self.chol, &mut self.solve_buf);
-            for c in 0..m {
-                self.gain[(i, c)] = self.solve_buf[c];
-            }
-        }
+        // K = U S⁻¹ (eq. 40): for each row, forward then backward
+        // substitution with the Cholesky factor L (S = L Lᵀ), the same
+        // operations in the same order as `cholesky_solve_in_place` on that
+        // row, but run over all n rows at once, column by column (vectorised).
+        gain_from_cholesky(&self.u, &self.chol, &mut self.gain);
         // x̂ ← x̂ + K ν (eq. 39).
         self.x_next.copy_from(&self.x);
         self.x_next.gemv(1.0, &self.gain, &self.innovation, 1.0);

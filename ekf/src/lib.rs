@@ -24,7 +24,7 @@ pub use backend::{
 };
 pub use constrained::{CovarianceCorrection, ParameterProjection, ProjectionOutcome, ProjectionStats};
 pub use error::EkfError;
-pub use estimator::{ContactEstimate, ContactForceEstimator};
+pub use estimator::{ContactEstimate, ContactForceEstimator, SensorMeasurement};
 pub use filter::{Divergence, Ekf, FilterSetup, Stage, StateBound, Stats, StepStatus};
 pub use linalg::{DenseKernels, Faer, Nalgebra, Op};
 pub use mhe::{LinearWindow, WindowSolution, solve_window};

@@ -165,6 +165,124 @@ impl DenseKernels for Faer {
     }
 }
 
+/// Small vector kernels of the filter's `O(n²)` and `O(n m)` passes,
+/// compiled for AVX2 / AVX-512 and picked at run time by `pulp` (safe
+/// dispatch: the body is inlined into a function with the target features;
+/// a closure alone would stay baseline SSE2). Results are the same as the
+/// plain loops they replace, operation for operation.
+pub(crate) mod simd {
+    /// Whether every entry is finite: `x - x` is 0 for a finite `x` and
+    /// NaN for an infinity or a NaN, and a NaN stays in a sum.
+    pub(crate) fn all_finite(v: &[f64]) -> bool {
+        pulp::Arch::new().dispatch(AllFinite(v))
+    }
+
+    struct AllFinite<'a>(&'a [f64]);
+
+    /// `x - x`: 0 for finite `x`, NaN otherwise (the point of the
+    /// expression, which clippy's `eq_op` takes for a typo).
+    #[inline(always)]
+    #[allow(clippy::eq_op)]
+    fn zero_if_finite(x: f64) -> f64 {
+        x - x
+    }
+
+    impl pulp::WithSimd for AllFinite<'_> {
+        type Output = bool;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> bool {
+            let mut acc = [0.0f64; 16];
+            let mut chunks = self.0.chunks_exact(16);
+            for c in &mut chunks {
+                let c: &[f64; 16] = c.try_into().expect("chunk of 16");
+                for k in 0..16 {
+                    acc[k] += zero_if_finite(c[k]);
+                }
+            }
+            for (a, x) in acc.iter_mut().zip(chunks.remainder()) {
+                *a += zero_if_finite(*x);
+            }
+            acc.iter().all(|a| *a == 0.0)
+        }
+    }
+
+    /// `y[i] -= a * x[i]` for all `i`.
+    pub(crate) fn sub_scaled(y: &mut [f64], a: f64, x: &[f64]) {
+        pulp::Arch::new().dispatch(SubScaled { y, a, x })
+    }
+
+    struct SubScaled<'a> {
+        y: &'a mut [f64],
+        a: f64,
+        x: &'a [f64],
+    }
+
+    impl pulp::WithSimd for SubScaled<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let a = self.a;
+            for (y, x) in self.y.iter_mut().zip(self.x) {
+                *y -= a * x;
+            }
+        }
+    }
+
+    /// `y[i] /= d` for all `i`.
+    pub(crate) fn div(y: &mut [f64], d: f64) {
+        pulp::Arch::new().dispatch(Div { y, d })
+    }
+
+    struct Div<'a> {
+        y: &'a mut [f64],
+        d: f64,
+    }
+
+    impl pulp::WithSimd for Div<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let d = self.d;
+            for y in self.y.iter_mut() {
+                *y /= d;
+            }
+        }
+    }
+
+    /// Copies the strict lower triangle of the column-major `n × n` `a` onto
+    /// its upper triangle (a transpose, no arithmetic), in 8 × 8 tiles read
+    /// and written along columns through a local buffer.
+    pub(crate) fn mirror_lower(a: &mut [f64], n: usize) {
+        const B: usize = 8;
+        assert_eq!(a.len(), n * n, "square matrix");
+        let mut buf = [[0.0f64; B]; B];
+        for jb in (0..n).step_by(B) {
+            let jw = B.min(n - jb);
+            // diagonal tile: element by element
+            for j in jb..jb + jw {
+                for i in j + 1..jb + jw {
+                    a[i * n + j] = a[j * n + i];
+                }
+            }
+            for ib in (jb + B..n).step_by(B) {
+                let iw = B.min(n - ib);
+                // lower tile rows ib.., columns jb..: buf[c][r] = a[ib + r, jb + c]
+                for (c, row) in buf.iter_mut().enumerate().take(jw) {
+                    let col = &a[(jb + c) * n + ib..(jb + c) * n + ib + iw];
+                    row[..iw].copy_from_slice(col);
+                }
+                // upper tile rows jb.., columns ib..: a[jb + c, ib + r] = buf[c][r]
+                for r in 0..iw {
+                    let dst = &mut a[(ib + r) * n + jb..(ib + r) * n + jb + jw];
+                    for (c, d) in dst.iter_mut().enumerate() {
+                        *d = buf[c][r];
+                    }
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -216,6 +334,24 @@ mod tests {
         for j in 0..12 {
             for i in j..12 {
                 assert!((c[(i, j)] - want[(i, j)]).abs() <= 1e-14 * 5.0);
+            }
+        }
+    }
+
+    #[test]
+    fn mirror_lower_is_the_transpose_of_the_lower_triangle() {
+        for n in [1usize, 7, 8, 9, 17, 74] {
+            let a = sample(n, n, 0.3);
+            let mut m = a.clone();
+            super::simd::mirror_lower(m.as_mut_slice(), n);
+            for j in 0..n {
+                for i in 0..n {
+                    assert_eq!(
+                        m[(i, j)],
+                        if i >= j { a[(i, j)] } else { a[(j, i)] },
+                        "n {n} ({i}, {j})"
+                    );
+                }
             }
         }
     }

@@ -30,6 +30,8 @@
 //! small multiple of the paper's whatever `N` is. The chain of `N` dense
 //! products is kept as the tests' reference.
 
+use std::sync::Arc;
+
 use nalgebra::{DMatrix, DVector};
 use rotor_model::contact::{NodeMotion, contact_force, contact_jacobian};
 use rotor_model::fe::{dof_x, dof_y};
@@ -37,8 +39,8 @@ use rotor_model::{ContactPlane, Rotor, SpeedProfile, discretize_polynomial};
 
 #[cfg(test)]
 use crate::linalg::{DenseKernels, Faer, Op};
-use crate::settings::{EstimatorSettings, InputHold};
-use crate::{EkfError, JacobianStructure, ProcessModel};
+use crate::settings::{Coordinates, EstimatorSettings, InputHold};
+use crate::{BlockDiagonalMatrix, EkfError, JacobianStructure, ProcessModel};
 
 /// The augmented rotor process model; see the module docs. Built by
 /// [`crate::ContactForceEstimator::new`], or directly.
@@ -89,6 +91,167 @@ pub struct RotorProcess {
     lr_small: DMatrix<f64>,
     contact_list: Vec<usize>,
     contact_substeps: u64,
+    /// The modal form (`coordinates = "modal"`), see [`ModalForm`].
+    modal: Option<Box<ModalForm>>,
+}
+
+/// The process in modal coordinates `ζ_m = [z; k_s; μ; …]`, `η = T z`,
+/// `S = blockdiag(T, I)`:
+///
+/// ```text
+/// z ← Φ_m z + Γ_m u          Φ_m = blockdiag(e^(Λ_b h)), Γ_m = T⁻¹ Γ per block (exact ZOH / Hermite of each block)
+/// F_j = Φ_aug + U V_jᵀ        U = S⁻¹ Γ_c (n × 2 per plane, constant), V_jᵀ = ∂F_c/∂(y, x, k_s, μ) · S[J, :]
+/// Λ_N = Φ^N + Σ_j (Φ^{N-1-j} U) ρ_j,   ρ_j = V_jᵀ Λ_j = V_jᵀ Φ^j + Σ_{i<j} (V_jᵀ Φ^{j-1-i} U) ρ_i
+/// ```
+///
+/// The products `W_l = Φ^l U` are constant (precomputed), so the
+/// Jacobian is declared [`JacobianStructure::BlockLowRank`] with base
+/// `Φ^N` and rank `2 p N` (p planes), filled with the contact sub-steps
+/// only.
+#[derive(Debug, Clone)]
+struct ModalForm {
+    t: DMatrix<f64>,
+    t_inv: DMatrix<f64>,
+    condition: f64,
+    block_sizes: Vec<usize>,
+    /// `Φ_m` of one sub-step, mechanical states only.
+    phi: BlockDiagonalMatrix,
+    gamma0: DMatrix<f64>,
+    gamma_hi: Vec<DMatrix<f64>>,
+    /// Rows `y, x, ẏ, ẋ` of `T` at each plane's node (`4 p × n_eta`).
+    motion: DMatrix<f64>,
+    /// `blockdiag(Φ_m^l, I)`, l = 0 ..= N.
+    powers: Vec<BlockDiagonalMatrix>,
+    base: Arc<BlockDiagonalMatrix>,
+    /// `W_l = blockdiag(Φ_m^l, I) U`, l = 0 .. N (n × 2p).
+    w: Vec<DMatrix<f64>>,
+    /// `∂(F_y, F_x)/∂(y, x, k_s, μ)` per (sub-step, plane), and whether
+    /// the plane is in contact there.
+    jf: Vec<[[f64; 4]; 2]>,
+    touching: Vec<bool>,
+    /// Scratch: `V_j` (n × 2p), a row.
+    v: DMatrix<f64>,
+    row: Vec<f64>,
+    z_next: DVector<f64>,
+}
+
+impl ModalForm {
+    fn new(
+        rotor: &Rotor,
+        planes: &[ContactPlane],
+        h: f64,
+        degree: usize,
+        substeps: usize,
+        unbalance_cols: &[usize],
+        contact_cols: &[usize],
+    ) -> Result<Self, EkfError> {
+        let bd = rotor_model::block_diagonalize(rotor.state_matrix()).map_err(|e| EkfError::BadSetting {
+            name: "coordinates".into(),
+            value: format!("modal ({e})"),
+            reason: "a state matrix that block-diagonalises (rotor_model::block_diagonalize)",
+        })?;
+        let n_eta = rotor.n_states();
+        let p = planes.len();
+        let n = n_eta + 2 * p;
+        let b_m = &bd.t_inv * rotor.input_matrix();
+        let n_in = b_m.ncols();
+        let mut blocks = Vec::with_capacity(bd.blocks.len());
+        let mut gamma0 = DMatrix::zeros(n_eta, n_in);
+        let mut gamma_full: Vec<DMatrix<f64>> = (0..degree).map(|_| DMatrix::zeros(n_eta, n_in)).collect();
+        for r in &bd.blocks {
+            let a_b = bd.lambda.view((r.start, r.start), (r.len(), r.len())).into_owned();
+            let b_b = b_m.rows(r.start, r.len()).into_owned();
+            let (phi_b, g_b) = discretize_polynomial(&a_b, &b_b, h, degree)?;
+            gamma0.rows_mut(r.start, r.len()).copy_from(&g_b[0]);
+            for (d, g) in g_b[1..].iter().enumerate() {
+                gamma_full[d].rows_mut(r.start, r.len()).copy_from(g);
+            }
+            blocks.push(phi_b);
+        }
+        let phi = BlockDiagonalMatrix::new(blocks)?;
+        let gamma_hi = gamma_full
+            .iter()
+            .map(|g| DMatrix::from_fn(n_eta, unbalance_cols.len(), |i, c| g[(i, unbalance_cols[c])]))
+            .collect();
+        let n_dof = rotor.n_dof();
+        let mut motion = DMatrix::zeros(4 * p, n_eta);
+        for (q, plane) in planes.iter().enumerate() {
+            for (k, row) in [
+                dof_y(plane.node),
+                dof_x(plane.node),
+                n_dof + dof_y(plane.node),
+                n_dof + dof_x(plane.node),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                motion.row_mut(4 * q + k).copy_from(&bd.t.row(row));
+            }
+        }
+        let mut powers = vec![phi.identity_like().with_identity(2 * p)];
+        let step = phi.with_identity(2 * p);
+        for l in 0..substeps {
+            let next = powers[l].mul(&step);
+            powers.push(next);
+        }
+        let base = Arc::new(powers[substeps].clone());
+        let mut u = DMatrix::zeros(n, 2 * p);
+        for (q, &cc) in contact_cols.iter().enumerate() {
+            for k in 0..2 {
+                u.view_mut((0, 2 * q + k), (n_eta, 1)).copy_from(&gamma0.column(cc + k));
+            }
+        }
+        let mut w = vec![u];
+        for l in 1..substeps {
+            let mut next = DMatrix::zeros(n, 2 * p);
+            for c in 0..2 * p {
+                let col = w[l - 1].column(c).into_owned();
+                let mut out = DVector::zeros(n);
+                step.mul_vec(&col, &mut out);
+                next.column_mut(c).copy_from(&out);
+            }
+            w.push(next);
+        }
+        Ok(Self {
+            block_sizes: bd.block_sizes(),
+            t: bd.t,
+            t_inv: bd.t_inv,
+            condition: bd.condition,
+            phi,
+            gamma0,
+            gamma_hi,
+            motion,
+            powers,
+            base,
+            w,
+            jf: vec![[[0.0; 4]; 2]; substeps * p],
+            touching: vec![false; substeps * p],
+            v: DMatrix::zeros(n, 2 * p),
+            row: vec![0.0; n],
+            z_next: DVector::zeros(n_eta),
+        })
+    }
+
+    /// `V_j` of sub-step `j` (n × 2p; zero columns for planes not in
+    /// contact): `V[:, 2q + a] = Σ_c jf[a][c] S[J_c, :]ᵀ`.
+    fn fill_v(&mut self, j: usize, n_eta: usize) {
+        let p = self.motion.nrows() / 4;
+        self.v.fill(0.0);
+        for q in 0..p {
+            if !self.touching[j * p + q] {
+                continue;
+            }
+            let jf = self.jf[j * p + q];
+            for (a, d) in jf.iter().enumerate() {
+                let mut col = self.v.column_mut(2 * q + a);
+                for i in 0..n_eta {
+                    col[i] = d[0] * self.motion[(4 * q, i)] + d[1] * self.motion[(4 * q + 1, i)];
+                }
+                col[n_eta + 2 * q] = d[2];
+                col[n_eta + 2 * q + 1] = d[3];
+            }
+        }
+    }
 }
 
 impl RotorProcess {
@@ -149,6 +312,19 @@ impl RotorProcess {
             powers[substeps].clone()
         };
         let r = jac_columns.len();
+        let contact_cols: Vec<usize> = layout.contacts.iter().map(|c| c.start).collect();
+        let modal = match settings.coordinates {
+            Coordinates::Physical => None,
+            Coordinates::Modal => Some(Box::new(ModalForm::new(
+                rotor,
+                &planes,
+                h,
+                degree,
+                substeps,
+                &unbalance_cols,
+                &contact_cols,
+            )?)),
+        };
         Ok(Self {
             rotor: rotor.clone(),
             speed: cfg.speed.clone(),
@@ -162,7 +338,7 @@ impl RotorProcess {
             u0: DVector::zeros(layout.n_inputs),
             c_hi: (0..3).map(|_| DVector::zeros(unbalance_cols.len())).collect(),
             gravity_col: layout.gravity,
-            contact_cols: layout.contacts.iter().map(|c| c.start).collect(),
+            contact_cols,
             unbalance_cols,
             phi,
             gamma0,
@@ -184,6 +360,7 @@ impl RotorProcess {
             contact_list: Vec::with_capacity(substeps),
             planes,
             contact_substeps: 0,
+            modal,
         })
     }
 
@@ -223,8 +400,87 @@ impl RotorProcess {
         self.contact_substeps
     }
 
-    /// Motion of a 1-based node in the augmented state `x`.
+    /// The coordinates of the state.
+    pub fn coordinates(&self) -> Coordinates {
+        if self.modal.is_some() {
+            Coordinates::Modal
+        } else {
+            Coordinates::Physical
+        }
+    }
+
+    /// The modal basis `(T, T⁻¹)` (`η = T z`), for modal coordinates.
+    pub fn modal_basis(&self) -> Option<(&DMatrix<f64>, &DMatrix<f64>)> {
+        self.modal.as_ref().map(|m| (&m.t, &m.t_inv))
+    }
+
+    /// Condition number of the modal basis (`rotor_model::BlockDiagonal::condition`)
+    /// and its block sizes, for modal coordinates.
+    pub fn modal_blocks(&self) -> Option<(f64, &[usize])> {
+        self.modal.as_ref().map(|m| (m.condition, m.block_sizes.as_slice()))
+    }
+
+    /// `S x` (`S = blockdiag(T, I)`): a state in the process's coordinates
+    /// as a physical one (a copy for physical coordinates). `O(n²)`.
+    pub fn state_to_physical(&self, x: &DVector<f64>) -> DVector<f64> {
+        self.transform(x, true)
+    }
+
+    /// `S⁻¹ x`: a physical state in the process's coordinates.
+    pub fn state_from_physical(&self, x: &DVector<f64>) -> DVector<f64> {
+        self.transform(x, false)
+    }
+
+    fn transform(&self, x: &DVector<f64>, to_physical: bool) -> DVector<f64> {
+        let mut out = x.clone();
+        if let Some(m) = &self.modal {
+            let t = if to_physical { &m.t } else { &m.t_inv };
+            out.rows_mut(0, self.n_eta).gemv(1.0, t, &x.rows(0, self.n_eta), 0.0);
+        }
+        out
+    }
+
+    /// `S P Sᵀ` (`to_physical`) or `S⁻¹ P S⁻ᵀ`: a covariance between the
+    /// coordinates, exactly symmetric. `O(n³)`.
+    pub fn covariance_transform(&self, p: &DMatrix<f64>, to_physical: bool) -> DMatrix<f64> {
+        let Some(m) = &self.modal else {
+            return p.clone();
+        };
+        let n = self.n;
+        let mut s = DMatrix::identity(n, n);
+        s.view_mut((0, 0), (self.n_eta, self.n_eta))
+            .copy_from(if to_physical { &m.t } else { &m.t_inv });
+        let out = &s * p * s.transpose();
+        (&out + out.transpose()) * 0.5
+    }
+
+    /// The measurement matrix of the sensor `indices` (physical state
+    /// indices) in the process's coordinates: `m` rows of `S`.
+    pub fn sensor_matrix(&self, indices: &[usize]) -> DMatrix<f64> {
+        let mut h = DMatrix::zeros(indices.len(), self.n);
+        for (r, &i) in indices.iter().enumerate() {
+            match &self.modal {
+                Some(m) if i < self.n_eta => h.view_mut((r, 0), (1, self.n_eta)).copy_from(&m.t.row(i)),
+                _ => h[(r, i)] = 1.0,
+            }
+        }
+        h
+    }
+
+    /// Motion of a 1-based node in the augmented state `x` (in the
+    /// process's coordinates: for modal ones, rows of `T` times `z`).
     pub fn node_motion(&self, x: &DVector<f64>, node: usize) -> NodeMotion {
+        if let Some(m) = &self.modal {
+            let z = x.rows(0, self.n_eta);
+            let row = |i: usize| m.t.row(i).iter().zip(z.iter()).map(|(a, b)| a * b).sum::<f64>();
+            let n = self.n_dof;
+            return NodeMotion {
+                y: row(dof_y(node)),
+                x: row(dof_x(node)),
+                vy: row(n + dof_y(node)),
+                vx: row(n + dof_x(node)),
+            };
+        }
         let n = self.n_dof;
         NodeMotion {
             y: x[dof_y(node)],
@@ -263,6 +519,10 @@ impl RotorProcess {
     }
 
     fn run(&mut self, step: u64, x: &DVector<f64>) {
+        if self.modal.is_some() {
+            self.run_modal(step, x);
+            return;
+        }
         let n_eta = self.n_eta;
         let t0 = self.time(step);
         self.eta.copy_from(&x.rows(0, n_eta));
@@ -313,6 +573,105 @@ impl RotorProcess {
             std::mem::swap(&mut self.eta, &mut self.eta_next);
         }
         self.cache = Some((step, x.clone()));
+    }
+
+    /// [`Self::run`] in modal coordinates: the same sub-steps with
+    /// `z ← Φ_m z + Γ_m u` and the node motion from rows of `T`.
+    fn run_modal(&mut self, step: u64, x: &DVector<f64>) {
+        let n_eta = self.n_eta;
+        let t0 = self.time(step);
+        let mut m = self.modal.take().expect("modal form");
+        let np = self.planes.len();
+        self.eta.copy_from(&x.rows(0, n_eta));
+        self.u0.fill(0.0);
+        if let Some(g) = self.gravity_col {
+            self.u0[g] = 1.0;
+        }
+        for j in 0..self.substeps {
+            let t = t0 + j as f64 * self.h;
+            let omega = self.speed.omega(t);
+            self.set_unbalance(t);
+            self.contact_at[j] = false;
+            for p in 0..np {
+                let plane = &self.planes[p];
+                let dot = |r: usize| {
+                    m.motion
+                        .row(4 * p + r)
+                        .iter()
+                        .zip(self.eta.iter())
+                        .map(|(a, b)| a * b)
+                        .sum::<f64>()
+                };
+                let motion = NodeMotion {
+                    y: dot(0),
+                    x: dot(1),
+                    vy: dot(2),
+                    vx: dot(3),
+                };
+                let (ks, mu) = (x[n_eta + 2 * p], x[n_eta + 2 * p + 1]);
+                let f = contact_force(plane, motion, omega, ks, mu);
+                let cc = self.contact_cols[p];
+                self.u0[cc] = f.fy;
+                self.u0[cc + 1] = f.fx;
+                m.touching[j * np + p] = f.in_contact;
+                if f.in_contact {
+                    self.contact_at[j] = true;
+                    self.contact_substeps += 1;
+                    m.jf[j * np + p] = contact_jacobian(plane.clearance, motion.y, motion.x, ks, mu, f.gamma, true);
+                }
+            }
+            m.phi.mul_vec(&self.eta, &mut m.z_next);
+            m.z_next.gemv(1.0, &m.gamma0, &self.u0, 1.0);
+            if self.hold == InputHold::CubicHermite {
+                for (g, c) in m.gamma_hi.iter().zip(&self.c_hi) {
+                    m.z_next.gemv(1.0, g, c, 1.0);
+                }
+            }
+            std::mem::swap(&mut self.eta, &mut m.z_next);
+        }
+        self.modal = Some(m);
+        self.cache = Some((step, x.clone()));
+    }
+
+    /// `values ← [L | R]` of `Λ_N = Φ^N + L Rᵀ` in modal coordinates (see
+    /// [`ModalForm`]): term `a` (the `a`-th contact sub-step `j`) has
+    /// `L = W_{N-1-j}` and `R = ρ_jᵀ`; unused terms stay zero.
+    fn modal_jacobian(&mut self, values: &mut DMatrix<f64>) {
+        let mut m = self.modal.take().expect("modal form");
+        let n_sub = self.substeps;
+        let np = self.planes.len();
+        let w2 = 2 * np;
+        let rank = w2 * n_sub;
+        let n = self.n;
+        self.contact_list.clear();
+        self.contact_list.extend((0..n_sub).filter(|&j| self.contact_at[j]));
+        for a in 0..self.contact_list.len() {
+            let j = self.contact_list[a];
+            m.fill_v(j, self.n_eta);
+            values.columns_mut(a * w2, w2).copy_from(&m.w[n_sub - 1 - j]);
+            for k in 0..w2 {
+                // ρ_j[k, :]ᵀ = Φ^jᵀ V[:, k] + Σ_{b < a} Σ_k' (V[:, k]ᵀ W_{j-1-i}[:, k']) ρ_i[k', :]ᵀ
+                if m.v.column(k).iter().all(|v| *v == 0.0) {
+                    continue;
+                }
+                m.powers[j].mul_transpose_vec(m.v.column(k).as_slice(), &mut m.row);
+                for b in 0..a {
+                    let i = self.contact_list[b];
+                    let wl = &m.w[j - 1 - i];
+                    for kk in 0..w2 {
+                        let c: f64 = m.v.column(k).dot(&wl.column(kk));
+                        if c != 0.0 {
+                            let src = values.column(rank + b * w2 + kk);
+                            for (r, s) in m.row.iter_mut().zip(src.iter()) {
+                                *r += c * s;
+                            }
+                        }
+                    }
+                }
+                values.column_mut(rank + a * w2 + k).copy_from_slice(&m.row[..n]);
+            }
+        }
+        self.modal = Some(m);
     }
 
     /// `m ← blockdiag(Φ_h^l, I) m`, or `m ← powers[l]` if `m` is still the
@@ -419,6 +778,12 @@ impl ProcessModel for RotorProcess {
     }
 
     fn jacobian_structure(&self) -> JacobianStructure {
+        if let Some(m) = &self.modal {
+            return JacobianStructure::BlockLowRank {
+                base: Arc::clone(&m.base),
+                rank: 2 * self.planes.len() * self.substeps,
+            };
+        }
         if self.substeps == 1 {
             JacobianStructure::BasePlusColumns {
                 base: self.base.clone(),
@@ -444,6 +809,10 @@ impl ProcessModel for RotorProcess {
             let saved = self.contact_substeps;
             self.run(step, x);
             self.contact_substeps = saved;
+        }
+        if self.modal.is_some() {
+            self.modal_jacobian(values);
+            return;
         }
         if self.substeps == 1 {
             if self.contact_at[0] {
@@ -649,6 +1018,75 @@ mod tests {
             }
             let worst = fd_check(&mut process, k, &x);
             assert!(worst <= 1e-6, "substeps {substeps}: worst column error {worst:e}");
+        }
+    }
+
+    /// Modal coordinates: one sample from `S⁻¹ ζ` equals `S⁻¹` of the
+    /// physical sample, and the modal Jacobian equals `S⁻¹ F S` of the
+    /// physical one (itself checked against finite differences above), for
+    /// the paper's single step and for 20 sub-steps in contact.
+    ///
+    /// Tolerances: the modal `Φ_m` is the exponential of each block of `Λ`,
+    /// the physical `Φ` that of the balanced `A`; for this stiff `A` the two
+    /// exponentials differ by 4.4e-12 of the largest entry at 1 ms (5.4e-12
+    /// at 50 µs), asserted 1e-11 (the round trip `S S⁻¹` alone is
+    /// 1e-13, `cond(T) ε` with cond(T) ≈ 60). In contact the force
+    /// (k_s times the rotor's stiffness, applied for the whole step)
+    /// amplifies that difference in the state: measured 1.2e-10 of the
+    /// largest mechanical entry at 1 ms, asserted 1e-9; the Jacobians
+    /// differ by 4.4e-12, asserted 1e-11.
+    #[test]
+    fn modal_sample_and_jacobian_equal_the_physical_ones() {
+        let rotor = paper_rotor();
+        let (k, x) = contact_state(&rotor);
+        for (substeps, hold) in [(1, InputHold::Zoh), (20, InputHold::CubicHermite)] {
+            let phys_settings = settings(substeps, hold);
+            let modal_settings = EstimatorSettings {
+                coordinates: Coordinates::Modal,
+                ..phys_settings.clone()
+            };
+            let mut phys = RotorProcess::new(&rotor, &phys_settings).unwrap();
+            let mut modal = RotorProcess::new(&rotor, &modal_settings).unwrap();
+            let phi_back = {
+                let m = modal.modal.as_ref().unwrap();
+                &m.t * m.phi.to_dense() * &m.t_inv
+            };
+            let err_phi = (&phi_back - &phys.phi).amax() / phys.phi.amax();
+            let (cond, sizes) = modal.modal_blocks().map(|(c, s)| (c, s.to_vec())).unwrap();
+            assert_eq!(sizes.iter().sum::<usize>(), 72);
+            let n = x.len();
+            let xm = modal.state_from_physical(&x);
+            let back = modal.state_to_physical(&xm);
+            let err_rt = (&back - &x).amax() / x.amax();
+            println!("round trip {err_rt:.2e}");
+            assert!(err_rt <= 1e-12, "S S⁻¹ = I: {err_rt:e}");
+            let (mut next_p, mut next_m) = (DVector::zeros(n), DVector::zeros(n));
+            let c0 = (phys.contact_substeps(), modal.contact_substeps());
+            phys.propagate(k, &x, &mut next_p);
+            modal.propagate(k, &xm, &mut next_m);
+            assert_eq!(
+                phys.contact_substeps() - c0.0,
+                modal.contact_substeps() - c0.1,
+                "same contact pattern"
+            );
+            let err_x = (modal.state_to_physical(&next_m) - &next_p).amax() / next_p.rows(0, 72).amax();
+            let jp = assembled_jacobian(&mut phys, k, &x);
+            let jm = assembled_jacobian(&mut modal, k, &xm);
+            let mut s = DMatrix::identity(n, n);
+            let mut s_inv = DMatrix::identity(n, n);
+            let (t, t_inv) = modal.modal_basis().map(|(a, b)| (a.clone(), b.clone())).unwrap();
+            s.view_mut((0, 0), (72, 72)).copy_from(&t);
+            s_inv.view_mut((0, 0), (72, 72)).copy_from(&t_inv);
+            // Compare in physical coordinates: S Jm S⁻¹ against Jp.
+            let jm_phys = &s * &jm * &s_inv;
+            let err_j = (&jm_phys - &jp).amax() / jp.amax();
+            println!(
+                "substeps {substeps}: cond(T) {cond:.1}, blocks {sizes:?}: Φ {err_phi:.2e}, state {err_x:.2e}, Jacobian {err_j:.2e}"
+            );
+            assert!(err_phi <= 1e-11, "substeps {substeps}: Φ {err_phi:e}");
+            assert!(err_x <= 1e-9, "substeps {substeps}: state {err_x:e}");
+            assert!(err_j <= 1e-11, "substeps {substeps}: Jacobian {err_j:e}");
+            assert!((&jp - DMatrix::identity(n, n)).amax() > 0.0);
         }
     }
 

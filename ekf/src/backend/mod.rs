@@ -143,11 +143,7 @@ pub trait Backend: std::fmt::Debug {
 /// Copies the strict lower triangle onto the upper one.
 pub(crate) fn mirror_lower(a: &mut DMatrix<f64>) {
     let n = a.nrows();
-    for j in 0..n {
-        for i in (j + 1)..n {
-            a[(j, i)] = a[(i, j)];
-        }
-    }
+    crate::linalg::simd::mirror_lower(a.as_mut_slice(), n);
 }
 
 /// `out[:, c] ← a[:, columns[c]]`.

@@ -293,11 +293,16 @@ impl pulp::WithSimd for TriLeft<'_> {
             }
             o[0] = diag[0] * h[0] + sup[0] * h[1];
             o[n - 1] = diag[n - 1] * h[n - 1] + sub[n - 1] * h[n - 2];
-            let inner = n - 2;
-            let (d, lo, up) = (&diag[1..n - 1], &sub[1..n - 1], &sup[1..n - 1]);
-            let (hm, h0, hp) = (&h[0..inner], &h[1..n - 1], &h[2..n]);
-            for (i, out) in o[1..n - 1].iter_mut().enumerate() {
-                *out = d[i] * h0[i] + lo[i] * hm[i] + up[i] * hp[i];
+            let it = o[1..n - 1]
+                .iter_mut()
+                .zip(&diag[1..n - 1])
+                .zip(&sub[1..n - 1])
+                .zip(&sup[1..n - 1])
+                .zip(&h[0..n - 2])
+                .zip(&h[1..n - 1])
+                .zip(&h[2..n]);
+            for ((((((out, d), lo), up), hm), h0), hp) in it {
+                *out = d * h0 + lo * hm + up * hp;
             }
         }
     }
@@ -345,10 +350,9 @@ impl pulp::WithSimd for TriRightT<'_> {
                     let x0 = &src[s * n..(s + 1) * n];
                     let x1 = &src[(s + 1) * n..(s + 2) * n];
                     let (o0, o1) = dst[s * n..(s + 2) * n].split_at_mut(n);
-                    for i in 0..n {
-                        let (u, v) = (x0[i], x1[i]);
-                        o0[i] = a00 * u + a01 * v;
-                        o1[i] = a10 * u + a11 * v;
+                    for (((y0, y1), &u), &v) in o0.iter_mut().zip(o1.iter_mut()).zip(x0).zip(x1) {
+                        *y0 = a00 * u + a01 * v;
+                        *y1 = a10 * u + a11 * v;
                     }
                 }
                 _ => {}
@@ -509,8 +513,47 @@ impl Backend for ModalBackend {
         s: &DMatrix<f64>,
         out: &mut DMatrix<f64>,
     ) {
-        // The structured rank-2m form (structured.rs), which does not use H.
-        self.fallback.joseph_update(p, h, k, r, u, s, out);
+        // The structured rank-2m form (structured.rs), which does not use H:
+        // out = P + [K | V] [V | K]ᵀ, V = K S / 2 - U, lower half, mirrored.
+        let _ = (h, r);
+        let (n, m) = k.shape();
+        if self.jl.shape() != (n, 2 * m) {
+            self.jl = DMatrix::zeros(n, 2 * m);
+            self.jr = DMatrix::zeros(n, 2 * m);
+        }
+        {
+            let (mut kl, mut vl) = self.jl.columns_range_pair_mut(0..m, m..2 * m);
+            kl.copy_from(k);
+            vl.copy_from(u);
+            vl.neg_mut();
+        }
+        {
+            // V = K S / 2 - U
+            matmul(
+                MatMut::from_column_major_slice_mut(&mut self.jl.as_mut_slice()[n * m..], n, m),
+                Accum::Add,
+                MatRef::from_column_major_slice(k.as_slice(), n, m),
+                MatRef::from_column_major_slice(s.as_slice(), m, m),
+                0.5,
+                Par::Seq,
+            );
+        }
+        self.jr.columns_mut(0, m).copy_from(&self.jl.columns(m, m));
+        self.jr.columns_mut(m, m).copy_from(k);
+        out.copy_from(p);
+        use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri};
+        tri(
+            MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, n),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            MatRef::from_column_major_slice(self.jl.as_slice(), n, 2 * m),
+            BlockStructure::Rectangular,
+            MatRef::from_column_major_slice(self.jr.as_slice(), n, 2 * m).transpose(),
+            BlockStructure::Rectangular,
+            1.0,
+            Par::Seq,
+        );
+        mirror_lower(out);
     }
 }
 
