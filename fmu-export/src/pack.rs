@@ -68,6 +68,9 @@ pub fn documentation_files() -> Vec<(String, String)> {
     vec![("documentation/index.html".to_owned(), html)]
 }
 
+/// The deflate level of the shared library in the archive (1 = fastest).
+const PACK_LEVEL: i64 = 1;
+
 /// Writes the FMU to `out` from the shared library at `library`, and
 /// returns `out`.
 pub fn write_fmu(library: &Path, out: &Path) -> Result<PathBuf, PackError> {
@@ -102,7 +105,11 @@ pub fn write_fmu(library: &Path, out: &Path) -> Result<PathBuf, PackError> {
         (
             format!("binaries/linux64/{MODEL_IDENTIFIER}.so"),
             so,
-            options.unix_permissions(0o755),
+            // Deflate level 1 for the library (some 20 MB with its line
+            // tables): `rotorsim run` packs the FMU at every start, and the
+            // default level 6 took about 1 s of it (issue 8); level 1 is
+            // several times faster for an archive a little larger.
+            options.unix_permissions(0o755).compression_level(Some(PACK_LEVEL)),
         ),
     ];
     for (path, text) in documentation_files() {
