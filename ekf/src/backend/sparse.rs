@@ -757,8 +757,7 @@ impl SparseBackend {
             gather_columns(&self.w, columns, &mut self.gathered);
             out.gemm(1.0, &self.gathered, &values.transpose(), 1.0);
         }
-        *out += q;
-        symmetrise_in_place(out);
+        add_and_symmetrise_tiled(out, q);
     }
 
     fn predict_implicit(
@@ -796,6 +795,32 @@ impl SparseBackend {
         }
         *out += q;
         symmetrise_in_place(out);
+    }
+}
+
+/// `out ← ((out + q) + (out + q)ᵀ) / 2`, the same sums as `*out += q`
+/// followed by `symmetrise_in_place`, in 32 × 32 tiles (the untiled pair
+/// loop reads one of the two triangles with stride `n`, a cache miss per
+/// entry at `n = 1,034`).
+fn add_and_symmetrise_tiled(out: &mut DMatrix<f64>, q: &DMatrix<f64>) {
+    const T: usize = 32;
+    let n = out.nrows();
+    let (o, q) = (out.as_mut_slice(), q.as_slice());
+    for j0 in (0..n).step_by(T) {
+        for i0 in (j0..n).step_by(T) {
+            for j in j0..(j0 + T).min(n) {
+                for i in i0.max(j)..(i0 + T).min(n) {
+                    let (lo, up) = (j * n + i, i * n + j);
+                    if lo == up {
+                        o[lo] += q[lo];
+                    } else {
+                        let avg = 0.5 * ((o[lo] + q[lo]) + (o[up] + q[up]));
+                        o[lo] = avg;
+                        o[up] = avg;
+                    }
+                }
+            }
+        }
     }
 }
 
