@@ -14,7 +14,12 @@ fn paper_run(c: &mut Criterion) {
     let rotor = Rotor::new(presets::paper()).unwrap();
     let mut g = c.benchmark_group("truth_paper_5s_10us");
     g.sample_size(10).warm_up_time(std::time::Duration::from_secs(1));
-    for method in [LinearMethod::Blocked, LinearMethod::BlockedGemv, LinearMethod::Full] {
+    for method in [
+        LinearMethod::Blocked,
+        LinearMethod::BlockedGemv,
+        LinearMethod::Full,
+        LinearMethod::Modal,
+    ] {
         g.bench_function(BenchmarkId::from_parameter(format!("{method:?}")), |b| {
             b.iter(|| {
                 let mut sim = TruthIntegrator::new(

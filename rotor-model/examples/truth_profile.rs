@@ -7,7 +7,7 @@
 //! callgrind_annotate out/callgrind.truth.blocked | head -40
 //! ```
 //!
-//! Arguments: the linear method (`blocked`, `blocked-gemv`, `full`) and the
+//! Arguments: the linear method (`blocked`, `blocked-gemv`, `full`, `modal`) and the
 //! end time in s of the paper run-up (default 0.8: the first contact is at
 //! 0.663 s, so the run includes 0.14 s of rub).
 
@@ -19,7 +19,8 @@ fn main() -> anyhow::Result<()> {
         "blocked" => LinearMethod::Blocked,
         "blocked-gemv" => LinearMethod::BlockedGemv,
         "full" => LinearMethod::Full,
-        other => anyhow::bail!("unknown method {other}: blocked, blocked-gemv or full"),
+        "modal" => LinearMethod::Modal,
+        other => anyhow::bail!("unknown method {other}: blocked, blocked-gemv, full or modal"),
     };
     let end: f64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(0.8);
     let rotor = Rotor::new(presets::paper())?;

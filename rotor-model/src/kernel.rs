@@ -57,16 +57,22 @@ impl PaddedMatrix {
         self.cols
     }
 
-    /// `y[..rows] ← M w` (see the module docs). `y` must hold `ld` values
-    /// (the padding rows get zeros).
+    /// `y[..rows] ← M w` (see the module docs); `y[rows..]` is not
+    /// touched.
     pub(crate) fn mul_vec(&self, arch: pulp::Arch, w: &[f64], y: &mut [f64]) {
-        assert_eq!(w.len(), self.cols, "w length");
-        assert!(y.len() >= self.ld, "y length");
+        self.mul_vec2(arch, w, &[], y)
+    }
+
+    /// `y[..rows] ← M [w1; w2]` without forming [w1; w2] (the same sums in
+    /// the same order as [`PaddedMatrix::mul_vec`] of the joined vector).
+    pub(crate) fn mul_vec2(&self, arch: pulp::Arch, w1: &[f64], w2: &[f64], y: &mut [f64]) {
+        assert_eq!(w1.len() + w2.len(), self.cols, "w length");
+        assert!(y.len() >= self.rows, "y length");
         if self.cols == 0 {
             y[..self.rows].fill(0.0);
             return;
         }
-        arch.dispatch(MulVec { m: self, w, y });
+        arch.dispatch(MulVec { m: self, w1, w2, y });
     }
 }
 
@@ -76,7 +82,8 @@ impl PaddedMatrix {
 /// enough: its body stays a separate function compiled for the baseline.)
 struct MulVec<'a> {
     m: &'a PaddedMatrix,
-    w: &'a [f64],
+    w1: &'a [f64],
+    w2: &'a [f64],
     y: &'a mut [f64],
 }
 
@@ -85,53 +92,178 @@ impl pulp::WithSimd for MulVec<'_> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let Self { m, w, y } = self;
+        let Self { m, w1, w2, y } = self;
         let chunks = m.ld / LANES;
         let mut c0 = 0;
         while c0 < chunks {
             let g = (chunks - c0).min(MAX_GROUP);
             match g {
-                1 => group::<1>(m, c0, w, y),
-                2 => group::<2>(m, c0, w, y),
-                3 => group::<3>(m, c0, w, y),
-                4 => group::<4>(m, c0, w, y),
-                5 => group::<5>(m, c0, w, y),
-                _ => group::<MAX_GROUP>(m, c0, w, y),
+                1 => group::<1>(m, c0, w1, w2, y),
+                2 => group::<2>(m, c0, w1, w2, y),
+                3 => group::<3>(m, c0, w1, w2, y),
+                4 => group::<4>(m, c0, w1, w2, y),
+                5 => group::<5>(m, c0, w1, w2, y),
+                _ => group::<MAX_GROUP>(m, c0, w1, w2, y),
             }
             c0 += g;
         }
     }
 }
 
-/// Rows `8 c0 .. 8 (c0 + G)` of `M w`, accumulated in registers.
+/// Rows `8 c0 .. 8 (c0 + G)` of `M [w1; w2]`, accumulated in registers;
+/// only the rows below `m.rows` are stored.
 #[inline(always)]
-fn group<const G: usize>(m: &PaddedMatrix, c0: usize, w: &[f64], y: &mut [f64]) {
+fn group<const G: usize>(m: &PaddedMatrix, c0: usize, w1: &[f64], w2: &[f64], y: &mut [f64]) {
     let r0 = c0 * LANES;
     let span = G * LANES;
     let mut acc = [[0.0f64; LANES]; G];
     let first = &m.data[r0..r0 + span];
-    let w0 = w[0];
+    let w0 = if w1.is_empty() { w2[0] } else { w1[0] };
     for (c, a) in acc.iter_mut().enumerate() {
         for (k, v) in a.iter_mut().enumerate() {
             *v = first[c * LANES + k] * w0;
         }
     }
-    for (j, &wj) in w.iter().enumerate().skip(1) {
-        let col = &m.data[j * m.ld + r0..j * m.ld + r0 + span];
-        for (c, a) in acc.iter_mut().enumerate() {
-            for (k, v) in a.iter_mut().enumerate() {
-                *v += col[c * LANES + k] * wj;
+    // columns 1.. of the joined vector: the rest of w1, then w2 (two plain
+    // loops: a chained iterator keeps the accumulators out of registers)
+    let (rest1, off2, rest2) = if w1.is_empty() {
+        (&w1[..0], 1, &w2[1..])
+    } else {
+        (&w1[1..], w1.len(), w2)
+    };
+    for (j, &wj) in rest1.iter().enumerate() {
+        accumulate(&mut acc, &m.data[(j + 1) * m.ld + r0..(j + 1) * m.ld + r0 + span], wj);
+    }
+    for (j, &wj) in rest2.iter().enumerate() {
+        let c = off2 + j;
+        accumulate(&mut acc, &m.data[c * m.ld + r0..c * m.ld + r0 + span], wj);
+    }
+    for (c, a) in acc.iter().enumerate() {
+        let start = r0 + c * LANES;
+        if start + LANES <= m.rows {
+            y[start..start + LANES].copy_from_slice(a);
+        } else {
+            for (k, v) in a.iter().enumerate().take(m.rows.saturating_sub(start)) {
+                y[start + k] = *v;
             }
         }
     }
-    for (c, a) in acc.iter().enumerate() {
-        y[r0 + c * LANES..r0 + (c + 1) * LANES].copy_from_slice(a);
+}
+
+#[inline(always)]
+fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[f64], wj: f64) {
+    for (c, a) in acc.iter_mut().enumerate() {
+        for (k, v) in a.iter_mut().enumerate() {
+            *v += col[c * LANES + k] * wj;
+        }
+    }
+}
+
+/// `Σ a_i b_i` in a fixed order, vectorised: lane k of 8 accumulators sums
+/// the entries i ≡ k (mod 8) of the first 8⌊len/8⌋ left to right; the lanes
+/// are added as a fixed tree ((s0+s4)+(s2+s6))+((s1+s5)+(s3+s7)), then the
+/// tail left to right. The order depends only on the length, never on the
+/// instruction set.
+pub(crate) fn dot(arch: pulp::Arch, a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "dot lengths");
+    arch.dispatch(Dot { a, b })
+}
+
+struct Dot<'a> {
+    a: &'a [f64],
+    b: &'a [f64],
+}
+
+impl pulp::WithSimd for Dot<'_> {
+    type Output = f64;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
+        let Self { a, b } = self;
+        let full = a.len() / LANES * LANES;
+        let mut acc = [0.0f64; LANES];
+        for (ca, cb) in a[..full].chunks_exact(LANES).zip(b[..full].chunks_exact(LANES)) {
+            for k in 0..LANES {
+                acc[k] += ca[k] * cb[k];
+            }
+        }
+        let mut s = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
+        for (x, y) in a[full..].iter().zip(&b[full..]) {
+            s += x * y;
+        }
+        s
+    }
+}
+
+/// `y_i += d_i z_i + l_i z_(i−1) + u_i z_(i+1)` (in that order; the
+/// missing neighbours of the first and last entry count as 0): the 1×1 and
+/// 2×2 diagonal blocks of the modal step (`l`, `u` are zero outside the 2×2
+/// blocks).
+pub(crate) fn tri_add(arch: pulp::Arch, d: &[f64], l: &[f64], u: &[f64], z: &[f64], y: &mut [f64]) {
+    let n = d.len();
+    assert!(
+        l.len() == n && u.len() == n && z.len() == n && y.len() >= n,
+        "tri_add lengths"
+    );
+    if n == 0 {
+        return;
+    }
+    arch.dispatch(TriAdd { d, l, u, z, y });
+}
+
+struct TriAdd<'a> {
+    d: &'a [f64],
+    l: &'a [f64],
+    u: &'a [f64],
+    z: &'a [f64],
+    y: &'a mut [f64],
+}
+
+impl pulp::WithSimd for TriAdd<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self { d, l, u, z, y } = self;
+        let n = d.len();
+        if n == 1 {
+            y[0] += d[0] * z[0] + l[0] * 0.0 + u[0] * 0.0;
+            return;
+        }
+        y[0] += d[0] * z[0] + l[0] * 0.0 + u[0] * z[1];
+        let m = n - 2;
+        let (ym, dm, lm, um) = (&mut y[1..1 + m], &d[1..1 + m], &l[1..1 + m], &u[1..1 + m]);
+        let (zm, z0, zp) = (&z[..m], &z[1..1 + m], &z[2..2 + m]);
+        for (((((yi, di), li), ui), a), (b, c)) in ym.iter_mut().zip(dm).zip(lm).zip(um).zip(z0).zip(zm.iter().zip(zp))
+        {
+            *yi += di * a + li * b + ui * c;
+        }
+        y[n - 1] += d[n - 1] * z[n - 1] + l[n - 1] * z[n - 2] + u[n - 1] * 0.0;
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The vectorised dot product sums in the documented order.
+    #[test]
+    fn dot_in_the_documented_order() {
+        for len in [0usize, 1, 31, 32, 33, 72, 100] {
+            let a: Vec<f64> = (0..len).map(|i| (i as f64 * 0.37).sin() * 1e3).collect();
+            let b: Vec<f64> = (0..len).map(|i| (i as f64 * 1.91).cos()).collect();
+            let full = len / 8 * 8;
+            let mut acc = [0.0f64; 8];
+            for i in 0..full {
+                acc[i % 8] += a[i] * b[i];
+            }
+            let mut want = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
+            for i in full..len {
+                want += a[i] * b[i];
+            }
+            assert_eq!(dot(pulp::Arch::new(), &a, &b).to_bits(), want.to_bits(), "len {len}");
+        }
+    }
 
     /// Bit-for-bit equal to the left-to-right sum, for every group size.
     #[test]

@@ -10,6 +10,7 @@ pub mod fe;
 mod kernel;
 mod linear;
 pub mod modal;
+mod modal_step;
 mod model;
 pub mod presets;
 mod speed;

@@ -35,6 +35,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::ModelError;
 use crate::kernel::PaddedMatrix;
+use crate::modal_step::{ModalLinear, ModalScratch};
 
 /// How the integrator stores the linear part.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -50,11 +51,121 @@ pub enum LinearMethod {
     /// kernel; the same numbers bit for bit, kept as the reference of the
     /// tests and the before/after of `docs/performance.md`).
     BlockedGemv,
+    /// Block-diagonal (modal) coordinates η = T z from
+    /// [`crate::block_diagonalize`]: one small product per block of Λ, the
+    /// 1×1 and 2×2 blocks by one three-diagonal kernel, the probed
+    /// coordinates as dot products with rows of T (`modal_step.rs`). Equal
+    /// to [`LinearMethod::Blocked`] up to rounding amplified by cond(T).
+    Modal,
+}
+
+/// The linear stepper of the truth integrator: the permuted physical state
+/// (Blocked, BlockedGemv, Full) or modal coordinates (Modal).
+#[derive(Debug, Clone)]
+pub(crate) enum Linear {
+    Permuted(Permuted),
+    Modal(Box<ModalLinear>),
+}
+
+/// Work space of [`Linear::step`].
+#[derive(Debug, Clone)]
+pub(crate) enum LinearScratch {
+    Permuted(PermutedScratch),
+    Modal(ModalScratch),
+}
+
+impl Linear {
+    /// Discretises η̇ = A η + B u at step `h` (cubic input on
+    /// `unbalance_cols`) in the representation of `method`.
+    pub(crate) fn new(
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        h: f64,
+        unbalance_cols: &[usize],
+        method: LinearMethod,
+    ) -> Result<Self, ModelError> {
+        if method == LinearMethod::Modal {
+            return Ok(Self::Modal(Box::new(ModalLinear::new(a, b, h, unbalance_cols)?)));
+        }
+        let (phi, gammas) = crate::discretize::discretize_polynomial(a, b, h, 3)?;
+        Ok(Self::Permuted(Permuted::new(a, &phi, &gammas, unbalance_cols, method)?))
+    }
+
+    /// A work space for [`Linear::step`].
+    pub(crate) fn scratch(&self) -> LinearScratch {
+        match self {
+            Self::Permuted(p) => LinearScratch::Permuted(p.scratch()),
+            Self::Modal(m) => LinearScratch::Modal(m.scratch()),
+        }
+    }
+
+    /// Number of decoupled blocks.
+    pub(crate) fn n_blocks(&self) -> usize {
+        match self {
+            Self::Permuted(p) => p.n_blocks(),
+            Self::Modal(m) => m.n_blocks(),
+        }
+    }
+
+    /// Size of the largest block.
+    pub(crate) fn max_block(&self) -> usize {
+        match self {
+            Self::Permuted(p) => p.blocks.iter().map(|b| b.phi.nrows()).max().unwrap_or(0),
+            Self::Modal(m) => m.max_block(),
+        }
+    }
+
+    /// Condition number of the basis (1 for a permutation).
+    pub(crate) fn condition(&self) -> f64 {
+        match self {
+            Self::Permuted(_) => 1.0,
+            Self::Modal(m) => m.condition(),
+        }
+    }
+
+    /// Internal coordinates from a physical state.
+    pub(crate) fn to_internal(&self, eta: &DVector<f64>) -> DVector<f64> {
+        match self {
+            Self::Permuted(p) => p.to_internal(eta),
+            Self::Modal(m) => m.to_internal(eta),
+        }
+    }
+
+    /// Physical state from internal coordinates, into `out`.
+    pub(crate) fn to_physical_into(&self, q: &DVector<f64>, out: &mut DVector<f64>) {
+        match self {
+            Self::Permuted(p) => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = q[p.pos[i]];
+                }
+            }
+            Self::Modal(m) => m.to_physical_into(q, out),
+        }
+    }
+
+    /// Physical coordinate i of the state with internal coordinates q.
+    #[inline]
+    pub(crate) fn coordinate(&self, i: usize, q: &DVector<f64>) -> f64 {
+        match self {
+            Self::Permuted(p) => q[p.pos[i]],
+            Self::Modal(m) => m.coordinate(i, q),
+        }
+    }
+
+    /// One sub-step of the internal coordinates.
+    #[inline]
+    pub(crate) fn step(&self, q: &mut DVector<f64>, scratch: &mut LinearScratch, u0: &[f64], c_hi: &[f64]) {
+        match (self, scratch) {
+            (Self::Permuted(p), LinearScratch::Permuted(s)) => p.step(q, s, u0, c_hi),
+            (Self::Modal(m), LinearScratch::Modal(s)) => m.step(q, s, u0, c_hi),
+            _ => unreachable!("scratch of another linear method"),
+        }
+    }
 }
 
 /// Exact linear stepper on internal coordinates ordered block by block.
 #[derive(Debug, Clone)]
-pub(crate) struct Linear {
+pub(crate) struct Permuted {
     blocks: Vec<Block>,
     /// Internal position → physical index.
     perm: Vec<usize>,
@@ -67,12 +178,11 @@ pub(crate) struct Linear {
     fused: bool,
 }
 
-/// Work space of [`Linear::step`].
+/// Work space of [`Permuted::step`].
 #[derive(Debug, Clone)]
-pub(crate) struct LinearScratch {
+pub(crate) struct PermutedScratch {
     next: DVector<f64>,
     w: Vec<f64>,
-    y: Vec<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -91,7 +201,7 @@ struct Block {
     hi_cols: Vec<usize>,
 }
 
-impl Linear {
+impl Permuted {
     /// Builds the stepper from Φ and the Γ_j. `unbalance_cols` are the input
     /// columns that get the cubic terms.
     pub(crate) fn new(
@@ -118,7 +228,7 @@ impl Linear {
         }
         let groups = match method {
             LinearMethod::Blocked | LinearMethod::BlockedGemv => coupled_blocks(a),
-            LinearMethod::Full => vec![(0..n).collect()],
+            LinearMethod::Full | LinearMethod::Modal => vec![(0..n).collect()],
         };
         let mut perm = Vec::with_capacity(n);
         let mut blocks = Vec::new();
@@ -160,20 +270,13 @@ impl Linear {
         })
     }
 
-    /// A work space for [`Linear::step`].
-    pub(crate) fn scratch(&self) -> LinearScratch {
+    /// A work space for [`Permuted::step`].
+    pub(crate) fn scratch(&self) -> PermutedScratch {
         let n = self.perm.len();
         let w = self.blocks.iter().map(|b| b.fused.cols()).max().unwrap_or(0);
-        let y = self
-            .blocks
-            .iter()
-            .map(|b| b.phi.nrows().div_ceil(8) * 8)
-            .max()
-            .unwrap_or(0);
-        LinearScratch {
+        PermutedScratch {
             next: DVector::zeros(n),
             w: vec![0.0; w],
-            y: vec![0.0; y],
         }
     }
 
@@ -187,34 +290,28 @@ impl Linear {
         DVector::from_fn(eta.len(), |p, _| eta[self.perm[p]])
     }
 
-    /// Physical state from internal coordinates.
-    pub(crate) fn to_physical(&self, q: &DVector<f64>) -> DVector<f64> {
-        DVector::from_fn(q.len(), |i, _| q[self.pos[i]])
-    }
-
-    /// Internal position of a physical coordinate.
-    pub(crate) fn position(&self, i: usize) -> usize {
-        self.pos[i]
-    }
-
     /// q ← Φ q + Γ₀ u0 + Γ_hi c_hi.
-    pub(crate) fn step(&self, q: &mut DVector<f64>, scratch: &mut LinearScratch, u0: &[f64], c_hi: &[f64]) {
+    pub(crate) fn step(&self, q: &mut DVector<f64>, scratch: &mut PermutedScratch, u0: &[f64], c_hi: &[f64]) {
         if !self.fused {
             return self.step_gemv(q, &mut scratch.next, u0, c_hi);
         }
         for b in &self.blocks {
             let len = b.phi.nrows();
-            let w = &mut scratch.w[..b.fused.cols()];
-            w[..len].copy_from_slice(&q.as_slice()[b.start..b.start + len]);
-            for (slot, &j) in w[len..].iter_mut().zip(&b.u0_cols) {
+            let w = &mut scratch.w[..b.fused.cols() - len];
+            for (slot, &j) in w.iter_mut().zip(&b.u0_cols) {
                 *slot = u0[j];
             }
-            let off = len + b.u0_cols.len();
+            let off = b.u0_cols.len();
             for (slot, &j) in w[off..].iter_mut().zip(&b.hi_cols) {
                 *slot = c_hi[j];
             }
-            b.fused.mul_vec(self.arch, w, &mut scratch.y);
-            scratch.next.as_mut_slice()[b.start..b.start + len].copy_from_slice(&scratch.y[..len]);
+            let r = b.start..b.start + len;
+            b.fused.mul_vec2(
+                self.arch,
+                &q.as_slice()[r.clone()],
+                w,
+                &mut scratch.next.as_mut_slice()[r],
+            );
         }
         std::mem::swap(q, &mut scratch.next);
     }

@@ -242,17 +242,7 @@ impl Rotor {
     pub fn unbalance_hermite(&self, i: usize, start: [f64; 3], end: [f64; 3], h: f64) -> UnbalanceHermite {
         let (f0, d0) = self.unbalance_force_and_rate(i, start[0], start[1], start[2]);
         let (f1, d1) = self.unbalance_force_and_rate(i, end[0], end[1], end[2]);
-        let mut taylor = [[0.0; 2]; 3];
-        for comp in 0..2 {
-            let (a0, b0, a1, b1) = (f0[comp], d0[comp], f1[comp], d1[comp]);
-            // p(s) = a0 + b0 s + c2 s² + c3 s³ with p(h) = a1, p'(h) = b1
-            let c2 = (3.0 * (a1 - a0) / h - 2.0 * b0 - b1) / h;
-            let c3 = (2.0 * (a0 - a1) / h + b0 + b1) / (h * h);
-            taylor[0][comp] = b0;
-            taylor[1][comp] = 2.0 * c2;
-            taylor[2][comp] = 6.0 * c3;
-        }
-        UnbalanceHermite { value: f0, taylor }
+        hermite_from_ends((f0, d0), (f1, d1), h)
     }
 
     /// Contact forces of every plane at state η and speed Ω, with the
@@ -303,4 +293,21 @@ impl Rotor {
         }
         u
     }
+}
+
+/// The cubic Hermite interpolant over a step of length `h` from the force
+/// and its rate at both ends (see [`Rotor::unbalance_hermite`]).
+pub(crate) fn hermite_from_ends(start: ([f64; 2], [f64; 2]), end: ([f64; 2], [f64; 2]), h: f64) -> UnbalanceHermite {
+    let ((f0, d0), (f1, d1)) = (start, end);
+    let mut taylor = [[0.0; 2]; 3];
+    for comp in 0..2 {
+        let (a0, b0, a1, b1) = (f0[comp], d0[comp], f1[comp], d1[comp]);
+        // p(s) = a0 + b0 s + c2 s² + c3 s³ with p(h) = a1, p'(h) = b1
+        let c2 = (3.0 * (a1 - a0) / h - 2.0 * b0 - b1) / h;
+        let c3 = (2.0 * (a0 - a1) / h + b0 + b1) / (h * h);
+        taylor[0][comp] = b0;
+        taylor[1][comp] = 2.0 * c2;
+        taylor[2][comp] = 6.0 * c3;
+    }
+    UnbalanceHermite { value: f0, taylor }
 }

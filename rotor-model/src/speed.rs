@@ -19,6 +19,23 @@ impl SpeedProfile {
         }
     }
 
+    /// (Ω(t), dΩ/dt, φ(t)) at once, bit for bit the values of
+    /// [`SpeedProfile::omega`], [`SpeedProfile::omega_dot`] and
+    /// [`SpeedProfile::phi`]: the run-up's Ω and φ share one expm1(−t/τ).
+    pub fn omega_rate_phi(&self, t: f64) -> (f64, f64, f64) {
+        match self {
+            Self::RunUp { omega_final, tau } => {
+                let e = (-t / tau).exp_m1();
+                (
+                    omega_final * (-e),
+                    omega_final / tau * (-t / tau).exp(),
+                    omega_final * (t + tau * e),
+                )
+            }
+            _ => (self.omega(t), self.omega_dot(t), self.phi(t)),
+        }
+    }
+
     /// dΩ/dt in rad/s² (one-sided at table corners: the right derivative).
     pub fn omega_dot(&self, t: f64) -> f64 {
         match self {

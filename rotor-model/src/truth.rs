@@ -27,9 +27,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{SpeedProfile, positive};
 use crate::contact::{ContactForce, NodeMotion, contact_force};
-use crate::discretize::discretize_polynomial;
 use crate::fe::{dof_x, dof_y};
 use crate::linear::{Linear, LinearMethod, LinearScratch};
+use crate::model::hermite_from_ends;
 use crate::{ModelError, Rotor};
 
 /// Initial state of a truth run.
@@ -97,7 +97,13 @@ impl TruthSettings {
 pub struct TruthState {
     /// Sub-steps taken since t0.
     pub k: u64,
-    /// Internal coordinates: η permuted plane by plane.
+    /// The linear method whose internal coordinates `coords` holds (a
+    /// snapshot restores only into an integrator of the same method;
+    /// snapshots written before this field existed are Blocked).
+    #[serde(default = "blocked")]
+    pub linear: LinearMethod,
+    /// Internal coordinates: η permuted plane by plane (Blocked,
+    /// BlockedGemv), η (Full), or the modal coordinates z, η = T z (Modal).
     pub coords: Vec<f64>,
     /// φ at the current grid point (rad).
     pub phi: f64,
@@ -117,6 +123,10 @@ pub struct TruthState {
     pub first_contact: Option<f64>,
 }
 
+fn blocked() -> LinearMethod {
+    LinearMethod::Blocked
+}
+
 /// The truth integrator. See the module docs.
 #[derive(Debug, Clone)]
 pub struct TruthIntegrator {
@@ -126,13 +136,48 @@ pub struct TruthIntegrator {
     state: TruthState,
     q: DVector<f64>,
     scratch: LinearScratch,
-    /// Internal positions of the probed coordinates: per contact plane
-    /// [y, x, vy, vx], then the monitor node [y, x].
+    /// Physical indices of the probed coordinates, each once.
+    probe_coords: Vec<usize>,
+    /// Per contact plane [y, x, vy, vx], then the monitor node [y, x]: the
+    /// slot in `probe_coords` / `probe_vals`.
     probes: Vec<usize>,
+    /// Values of `probe_coords` at the current grid point.
+    probe_vals: Vec<f64>,
     monitor: usize,
     unbalance_cols: Vec<usize>,
     u0: Vec<f64>,
     c_hi: Vec<f64>,
+    /// Ω, Ω̇, φ and the unbalance forces and rates at the end of the last
+    /// sub-step, reused as the start of the next (the same pure functions
+    /// of the same arguments, so the same bits; see [`Carry`]).
+    carry: Carry,
+}
+
+/// Values at grid point `k` computed by the sub-step that ended there.
+#[derive(Debug, Clone)]
+struct Carry {
+    /// Grid index, `u64::MAX` when nothing is carried.
+    k: u64,
+    /// Ω and Ω̇ came from the speed profile (not from the speed input).
+    profile: bool,
+    omega: f64,
+    omega_dot: f64,
+    phi: f64,
+    /// Per unbalance: (F_u, dF_u/dt) at (Ω, Ω̇, φ).
+    unbalance: Vec<([f64; 2], [f64; 2])>,
+}
+
+impl Carry {
+    fn none(n_unbalance: usize) -> Self {
+        Self {
+            k: u64::MAX,
+            profile: false,
+            omega: 0.0,
+            omega_dot: 0.0,
+            phi: 0.0,
+            unbalance: vec![([0.0; 2], [0.0; 2]); n_unbalance],
+        }
+    }
 }
 
 impl TruthIntegrator {
@@ -141,8 +186,13 @@ impl TruthIntegrator {
         settings.validate(rotor.n_states())?;
         let layout = rotor.input_layout().clone();
         let unbalance_cols: Vec<usize> = layout.unbalance.iter().flat_map(|r| r.clone()).collect();
-        let (phi, gammas) = discretize_polynomial(rotor.state_matrix(), rotor.input_matrix(), settings.step, 3)?;
-        let linear = Linear::new(rotor.state_matrix(), &phi, &gammas, &unbalance_cols, settings.linear)?;
+        let linear = Linear::new(
+            rotor.state_matrix(),
+            rotor.input_matrix(),
+            settings.step,
+            &unbalance_cols,
+            settings.linear,
+        )?;
         let cfg = rotor.config();
         let monitor = cfg
             .contacts
@@ -156,9 +206,20 @@ impl TruthIntegrator {
             probe_index.extend([dof_y(c.node), dof_x(c.node), n + dof_y(c.node), n + dof_x(c.node)]);
         }
         probe_index.extend([dof_y(monitor), dof_x(monitor)]);
-        let probes = probe_index.iter().map(|&i| linear.position(i)).collect();
+        let mut probe_coords: Vec<usize> = Vec::new();
+        let probes = probe_index
+            .iter()
+            .map(|&i| match probe_coords.iter().position(|&c| c == i) {
+                Some(slot) => slot,
+                None => {
+                    probe_coords.push(i);
+                    probe_coords.len() - 1
+                }
+            })
+            .collect();
         let n_states = rotor.n_states();
         let scratch = linear.scratch();
+        let method = settings.linear;
         let mut me = Self {
             rotor: rotor.clone(),
             u0: vec![0.0; layout.n_inputs],
@@ -168,6 +229,7 @@ impl TruthIntegrator {
             linear,
             state: TruthState {
                 k: 0,
+                linear: method,
                 coords: vec![],
                 phi: 0.0,
                 omega_input: None,
@@ -180,8 +242,11 @@ impl TruthIntegrator {
             },
             q: DVector::zeros(n_states),
             scratch,
+            probe_vals: vec![0.0; probe_coords.len()],
+            probe_coords,
             probes,
             monitor,
+            carry: Carry::none(cfg.unbalance.len()),
         };
         me.reset()?;
         Ok(me)
@@ -209,6 +274,8 @@ impl TruthIntegrator {
         self.state.contact_params = cfg.contacts.iter().map(|c| [c.stiffness_factor, c.friction]).collect();
         self.state.contact_steps = vec![0; cfg.contacts.len()];
         self.state.first_contact = None;
+        self.carry.k = u64::MAX;
+        self.refresh_probes();
         let (y, x) = self.monitor_yx();
         self.state.whirl_raw = y.atan2(x);
         self.state.whirl = self.state.whirl_raw;
@@ -226,9 +293,21 @@ impl TruthIntegrator {
     }
 
     /// Number of decoupled blocks the linear step runs on (2 for a rotor
-    /// without plane coupling with [`LinearMethod::Blocked`]).
+    /// without plane coupling with [`LinearMethod::Blocked`]; the blocks of
+    /// Λ with [`LinearMethod::Modal`]).
     pub fn linear_blocks(&self) -> usize {
         self.linear.n_blocks()
+    }
+
+    /// Size of the largest block of the linear step.
+    pub fn linear_max_block(&self) -> usize {
+        self.linear.max_block()
+    }
+
+    /// Condition number of the internal basis: 1 for the permuted methods,
+    /// cond(T) of the balanced basis for [`LinearMethod::Modal`].
+    pub fn linear_condition(&self) -> f64 {
+        self.linear.condition()
     }
 
     /// Current time t0 + k h.
@@ -289,6 +368,7 @@ impl TruthIntegrator {
     /// Takes Ω from an input (held over each step, φ integrated exactly) or,
     /// with `None`, from the speed profile again.
     pub fn set_speed_input(&mut self, omega: Option<f64>) {
+        self.carry.k = u64::MAX;
         self.state.omega_input = omega;
         if omega.is_none() {
             self.state.phi = self.profile().phi(self.profile_time(self.state.k));
@@ -325,17 +405,29 @@ impl TruthIntegrator {
 
     /// The full physical state η at the current grid point.
     pub fn state(&self) -> DVector<f64> {
-        self.linear.to_physical(&self.q)
+        let mut out = DVector::zeros(self.q.len());
+        self.state_into(&mut out);
+        out
     }
 
-    /// Displacement and velocity of a 1-based node.
+    /// The full physical state η into `out` (no allocation; `out` must hold
+    /// 2 n_dof values). O(n) per value for [`LinearMethod::Modal`] (rows of
+    /// T over the plane), a copy otherwise.
+    pub fn state_into(&self, out: &mut DVector<f64>) {
+        assert_eq!(out.len(), self.q.len(), "state_into: output length");
+        self.linear.to_physical_into(&self.q, out);
+    }
+
+    /// Displacement and velocity of a 1-based node (four coordinates, O(n)
+    /// each for [`LinearMethod::Modal`]).
     pub fn node_motion(&self, node: usize) -> NodeMotion {
         let n = self.rotor.n_dof();
+        let c = |i: usize| self.linear.coordinate(i, &self.q);
         NodeMotion {
-            y: self.q[self.linear.position(dof_y(node))],
-            x: self.q[self.linear.position(dof_x(node))],
-            vy: self.q[self.linear.position(n + dof_y(node))],
-            vx: self.q[self.linear.position(n + dof_x(node))],
+            y: c(dof_y(node)),
+            x: c(dof_x(node)),
+            vy: c(n + dof_y(node)),
+            vx: c(n + dof_x(node)),
         }
     }
 
@@ -365,6 +457,16 @@ impl TruthIntegrator {
     /// Restores a snapshot taken from an integrator of the same rotor and
     /// settings.
     pub fn restore(&mut self, s: &TruthState) -> Result<(), ModelError> {
+        if s.linear != self.settings.linear {
+            return Err(ModelError::bad(
+                "snapshot.linear",
+                format!("{:?}", s.linear),
+                format!(
+                    "the integrator's linear method {:?} (internal coordinates differ between methods)",
+                    self.settings.linear
+                ),
+            ));
+        }
         let n = self.q.len();
         if s.coords.len() != n {
             return Err(ModelError::Dimension {
@@ -385,6 +487,8 @@ impl TruthIntegrator {
         self.q.copy_from_slice(&s.coords);
         self.state = s.clone();
         self.state.coords.clear();
+        self.carry.k = u64::MAX;
+        self.refresh_probes();
         Ok(())
     }
 
@@ -430,7 +534,14 @@ impl TruthIntegrator {
     }
 
     fn probe(&self, p: usize) -> f64 {
-        self.q[self.probes[p]]
+        self.probe_vals[self.probes[p]]
+    }
+
+    /// Recomputes the probed coordinates from the internal state.
+    fn refresh_probes(&mut self) {
+        for (v, &i) in self.probe_vals.iter_mut().zip(&self.probe_coords) {
+            *v = self.linear.coordinate(i, &self.q);
+        }
     }
 
     fn monitor_yx(&self) -> (f64, f64) {
@@ -443,30 +554,38 @@ impl TruthIntegrator {
         let h = self.settings.step;
         let k = self.state.k;
         let layout = self.rotor.input_layout();
-        let t_rel = self.profile_time(k);
-        let (omega0, omega1, domega0, domega1, phi0, phi1) = match self.state.omega_input {
-            Some(w) => (w, w, 0.0, 0.0, self.state.phi, self.state.phi + w * h),
+        let carried = self.carry.k == k;
+        let (omega0, domega0, phi0, omega1, domega1, phi1) = match self.state.omega_input {
+            Some(w) => (w, 0.0, self.state.phi, w, 0.0, self.state.phi + w * h),
             None => {
-                let p = self.profile();
-                let t1 = self.profile_time(k + 1);
-                (
-                    p.omega(t_rel),
-                    p.omega(t1),
-                    p.omega_dot(t_rel),
-                    p.omega_dot(t1),
-                    self.state.phi,
-                    p.phi(t1),
-                )
+                let p = &self.rotor.config().speed;
+                let (omega0, domega0) = if carried && self.carry.profile {
+                    (self.carry.omega, self.carry.omega_dot)
+                } else {
+                    let t0 = k as f64 * h;
+                    (p.omega(t0), p.omega_dot(t0))
+                };
+                let (omega1, domega1, phi1) = p.omega_rate_phi((k + 1) as f64 * h);
+                (omega0, domega0, self.state.phi, omega1, domega1, phi1)
             }
         };
+        let start_carried = carried
+            && self.carry.omega.to_bits() == omega0.to_bits()
+            && self.carry.omega_dot.to_bits() == domega0.to_bits()
+            && self.carry.phi.to_bits() == phi0.to_bits();
         self.u0.iter_mut().for_each(|v| *v = 0.0);
         // unbalance: cubic Hermite on [0, h] → Taylor coefficients c0..c3
         let cfg = self.rotor.config();
         let m_u = self.unbalance_cols.len();
         for i in 0..cfg.unbalance.len() {
-            let hu = self
-                .rotor
-                .unbalance_hermite(i, [omega0, domega0, phi0], [omega1, domega1, phi1], h);
+            let start = if start_carried {
+                self.carry.unbalance[i]
+            } else {
+                self.rotor.unbalance_force_and_rate(i, omega0, domega0, phi0)
+            };
+            let end = self.rotor.unbalance_force_and_rate(i, omega1, domega1, phi1);
+            self.carry.unbalance[i] = end;
+            let hu = hermite_from_ends(start, end, h);
             for comp in 0..2 {
                 let col = 2 * i + comp;
                 self.u0[self.unbalance_cols[col]] = hu.value[comp];
@@ -475,6 +594,11 @@ impl TruthIntegrator {
                 }
             }
         }
+        self.carry.k = k + 1;
+        self.carry.profile = self.state.omega_input.is_none();
+        self.carry.omega = omega1;
+        self.carry.omega_dot = domega1;
+        self.carry.phi = phi1;
         if let Some(g) = layout.gravity {
             self.u0[g] = 1.0;
         }
@@ -503,6 +627,7 @@ impl TruthIntegrator {
             self.u0[cols.start + 1] = f.fx;
         }
         self.linear.step(&mut self.q, &mut self.scratch, &self.u0, &self.c_hi);
+        self.refresh_probes();
         self.state.k = k + 1;
         self.state.phi = phi1;
         let (y, x) = self.monitor_yx();
