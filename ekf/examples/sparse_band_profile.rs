@@ -24,6 +24,7 @@ fn main() {
     let step = ImplicitStep::from_second_order(rotor.mass(), rotor.stiffness(), rotor.damping(), 1e-3, 2, kind)
         .expect("non-singular");
     let n = step.dim();
+    println!("n = {n}, nnz(L) = {}, band: {:?}", step.nnz(), step.band_info());
     let b: Vec<f64> = (0..n * n)
         .map(|k| ((k / n * 7 + k % n * 13) % 17) as f64 - 8.0)
         .collect();

@@ -264,8 +264,8 @@ impl ImplicitStep {
         // Schur complement `S = M + h/2 D + h²/4 K`, symmetric positive
         // definite (M > 0, D, K ≥ 0 symmetric: no gyroscopic terms), and
         // Gaussian elimination without pivoting on an SPD matrix is
-        // backward stable (Higham, Accuracy and Stability, Thm. 10.3 via
-        // Cholesky). The power-of-two row equilibration multiplies the
+        // backward stable (Higham, Accuracy and Stability of Numerical
+        // Algorithms, ch. 10, through its equivalence with Cholesky). The power-of-two row equilibration multiplies the
         // factors exactly (it scales rows of L̂ and Û by powers of two), so
         // it changes nothing. What stays large are some multipliers (20 for
         // the paper rotor: the equilibrated rows of y and θ differ in scale
