@@ -55,7 +55,9 @@ pub struct TruthSettings {
     pub initial: InitialCondition,
     /// Start time t0 in s (default: 0). The speed profile's time is t − t0.
     pub start_time: f64,
-    /// Representation of the linear part (default: blocked by plane).
+    /// Representation of the linear part (default: modal, the
+    /// block-diagonal form; `tests/linear_methods.rs` checks it against the
+    /// plane-blocked form).
     pub linear: LinearMethod,
 }
 
@@ -65,7 +67,7 @@ impl Default for TruthSettings {
             step: 1e-5,
             initial: InitialCondition::Rest,
             start_time: 0.0,
-            linear: LinearMethod::Blocked,
+            linear: LinearMethod::Modal,
         }
     }
 }

@@ -24,7 +24,14 @@ fn blocked_and_full_agree() {
             },
         )
         .unwrap();
-        let mut blocked = TruthIntegrator::new(&rotor, TruthSettings::default()).unwrap();
+        let mut blocked = TruthIntegrator::new(
+            &rotor,
+            TruthSettings {
+                linear: LinearMethod::Blocked,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert_eq!(full.linear_blocks(), 1);
         assert_eq!(blocked.linear_blocks(), 2, "{name}: the y and x planes decouple");
         // the paper rotor touches the stator at 0.663 s; compare just after,
@@ -208,4 +215,38 @@ fn modal_snapshot_restore_is_bit_exact() {
     assert_eq!(bits(&other.snapshot().coords), bits(&want.coords));
     assert_eq!(other.snapshot(), want);
     assert!(want.contact_steps[0] > 0);
+}
+
+/// Modal works on every preset, including a free–free shaft (a singular A
+/// with defective zero eigenvalues: the rigid-body modes) and the paper's
+/// Table 1 as printed, and agrees with Blocked over 0.05 s (displacements;
+/// measured: at most 7e-11).
+#[test]
+fn modal_works_on_every_preset() {
+    for (name, cfg) in [
+        ("paper table 1", presets::paper_table1()),
+        ("jeffcott", presets::jeffcott(presets::JeffcottParams::standard())),
+        ("pinned beam", presets::pinned_pinned_beam(6)),
+        ("free-free beam", presets::uniform_beam(4, 1.0, 0.02)),
+        ("paper 16 elements", presets::paper_refined(2)),
+    ] {
+        let mut cfg = cfg;
+        // a load, so that the state is not zero
+        cfg.gravity = Some(rotor_model::Gravity::Consistent { g: 9.81 });
+        let rotor = Rotor::new(cfg).unwrap();
+        let mut blocked = TruthIntegrator::new(&rotor, with(LinearMethod::Blocked)).unwrap();
+        let mut modal = match TruthIntegrator::new(&rotor, with(LinearMethod::Modal)) {
+            Ok(m) => m,
+            Err(e) => panic!("{name}: {e}"),
+        };
+        blocked.advance_to(0.05);
+        modal.advance_to(0.05);
+        let rel = rel_displacements(&blocked.state(), &modal.state(), rotor.n_dof());
+        println!(
+            "{name}: largest block {}, cond(T) {:.1}, modal vs blocked {rel:.2e}",
+            modal.linear_max_block(),
+            modal.linear_condition()
+        );
+        assert!(rel < 1e-9, "{name}: {rel:.3e}");
+    }
 }
