@@ -21,15 +21,16 @@
 //! calls it replaced (kept for [`LinearMethod::Full`] and as the test's
 //! reference).
 //!
-//! A modal (eigenvector) form would make the step O(n), but for the paper's
-//! rotor the real eigenvector basis of A has a condition number of about
-//! 2.6e7 (4.4e6 after balancing), so it reproduces Φ only to 6e-9; it is not
-//! used for the truth. The cause is the stiffness-proportional damping
-//! α = 0.002 s: every bending mode above 1/α = 500 rad/s is overdamped, and
-//! the slow root of each, −ω²α/2 + √((ω²α/2)² − ω²) → −1/α, so a dozen real
-//! eigenvalues per plane cluster at −500 1/s with nearly parallel
-//! eigenvectors. A block-diagonal (Schur plus Sylvester) form that keeps
-//! that cluster as one small dense block would avoid it.
+//! [`LinearMethod::Modal`] (the default, `modal_step.rs`) steps the
+//! block-diagonal coordinates z of [`crate::block_diagonalize`], η = T z. A
+//! plain eigenvector basis would be ill-conditioned here: with the
+//! stiffness-proportional damping α = 0.002 s every bending mode above
+//! 1/α = 500 rad/s is overdamped, and the slow roots
+//! −ω²α/2 + √((ω²α/2)² − ω²) → −1/α crowd together with nearly parallel
+//! eigenvectors. The block form keeps those in one dense block (14×14 per
+//! plane for the paper rotor) with an orthonormal basis of their invariant
+//! subspace, cond(T) = 61, and agrees with Blocked to 1e-10 over the run-up
+//! (`tests/linear_methods.rs`).
 
 use nalgebra::{DMatrix, DVector};
 
