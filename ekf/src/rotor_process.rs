@@ -118,22 +118,38 @@ struct ModalForm {
     phi: BlockDiagonalMatrix,
     gamma0: DMatrix<f64>,
     gamma_hi: Vec<DMatrix<f64>>,
-    /// Rows `y, x, ẏ, ẋ` of `T` at each plane's node (`4 p × n_eta`).
-    motion: DMatrix<f64>,
-    /// `blockdiag(Φ_m^l, I)`, l = 0 ..= N.
-    powers: Vec<BlockDiagonalMatrix>,
+    /// Rows `y, x, ẏ, ẋ` of `T` at each plane's node, transposed
+    /// (`n_eta × 4 p`: contiguous rows).
+    motion_t: DMatrix<f64>,
     base: Arc<BlockDiagonalMatrix>,
     /// `W_l = blockdiag(Φ_m^l, I) U`, l = 0 .. N (n × 2p).
     w: Vec<DMatrix<f64>>,
+    /// `C W_l` (4p × 2p) and `C Φ^l` (4p × n), with `C = S[J, :]` the rows
+    /// of `y, x, k_s, μ` of each plane: the constant parts of `V_jᵀ W_l`
+    /// and `V_jᵀ Φ^j` (`V_jᵀ = J_j C`, `J_j` the contact derivatives).
+    cw: Vec<DMatrix<f64>>,
+    cpow: Vec<DMatrix<f64>>,
+    /// `[W_0 … W_{N-1}] = Q [B_0 … B_{N-1}]` to rounding: `Q` (n × k)
+    /// orthonormal, `B_l` (k × 2p); `k` = the singular values above
+    /// `COMPRESS_RTOL` of the largest.
+    q_basis: DMatrix<f64>,
+    b_coef: Vec<DMatrix<f64>>,
+    /// `ρ_j` of the contact sub-steps, as columns (n × 2pN).
+    rho: DMatrix<f64>,
     /// `∂(F_y, F_x)/∂(y, x, k_s, μ)` per (sub-step, plane), and whether
     /// the plane is in contact there.
     jf: Vec<[[f64; 4]; 2]>,
     touching: Vec<bool>,
-    /// Scratch: `V_j` (n × 2p), a row.
-    v: DMatrix<f64>,
-    row: Vec<f64>,
     z_next: DVector<f64>,
 }
+
+/// Singular values of `[W_0 … W_{N-1}]` below this fraction of the
+/// largest are dropped. For the paper rotor at N = 20 the spectrum falls
+/// from 1 to 3.4e-14 at the 20th value and then to 1e-17 (rounding): the
+/// contact force reaches a 20-dimensional subspace of the modes within a
+/// sample, so the compressed factor is exact to rounding and has rank 20
+/// instead of 40.
+const COMPRESS_RTOL: f64 = 1e-15;
 
 impl ModalForm {
     fn new(
@@ -212,7 +228,47 @@ impl ModalForm {
             }
             w.push(next);
         }
+        // C = S[J, :] per plane: rows y, x of T, unit rows k_s, μ.
+        let mut c = DMatrix::zeros(4 * p, n);
+        for q in 0..p {
+            for k in 0..2 {
+                c.view_mut((4 * q + k, 0), (1, n_eta)).copy_from(&motion.row(4 * q + k));
+            }
+            c[(4 * q + 2, n_eta + 2 * q)] = 1.0;
+            c[(4 * q + 3, n_eta + 2 * q + 1)] = 1.0;
+        }
+        let cw: Vec<DMatrix<f64>> = w.iter().map(|wl| &c * wl).collect();
+        let cpow: Vec<DMatrix<f64>> = powers.iter().map(|pl| &c * pl.to_dense()).collect();
+        // Compression of [W_0 … W_{N-1}] (N > 1 only).
+        let (q_basis, b_coef) = if substeps > 1 {
+            let mut all = DMatrix::zeros(n, 2 * p * substeps);
+            for (l, wl) in w.iter().enumerate() {
+                all.columns_mut(2 * p * l, 2 * p).copy_from(wl);
+            }
+            let svd = all.svd(true, true);
+            let (u_mat, v_t) = (svd.u.expect("u"), svd.v_t.expect("v_t"));
+            let top = svd.singular_values.max();
+            let k = svd.singular_values.iter().filter(|&&v| v > COMPRESS_RTOL * top).count();
+            let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+            order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
+            let q_basis = DMatrix::from_fn(n, k, |i, j| u_mat[(i, order[j])]);
+            let b_all = DMatrix::from_fn(k, 2 * p * substeps, |i, j| {
+                svd.singular_values[order[i]] * v_t[(order[i], j)]
+            });
+            let b_coef = (0..substeps)
+                .map(|l| b_all.columns(2 * p * l, 2 * p).into_owned())
+                .collect();
+            (q_basis, b_coef)
+        } else {
+            (DMatrix::zeros(n, 0), Vec::new())
+        };
         Ok(Self {
+            cw,
+            cpow,
+            q_basis,
+            b_coef,
+            rho: DMatrix::zeros(n, 2 * p * substeps),
+            motion_t: motion.transpose(),
             block_sizes: bd.block_sizes(),
             t: bd.t,
             t_inv: bd.t_inv,
@@ -220,37 +276,12 @@ impl ModalForm {
             phi,
             gamma0,
             gamma_hi,
-            motion,
-            powers,
             base,
             w,
             jf: vec![[[0.0; 4]; 2]; substeps * p],
             touching: vec![false; substeps * p],
-            v: DMatrix::zeros(n, 2 * p),
-            row: vec![0.0; n],
             z_next: DVector::zeros(n_eta),
         })
-    }
-
-    /// `V_j` of sub-step `j` (n × 2p; zero columns for planes not in
-    /// contact): `V[:, 2q + a] = Σ_c jf[a][c] S[J_c, :]ᵀ`.
-    fn fill_v(&mut self, j: usize, n_eta: usize) {
-        let p = self.motion.nrows() / 4;
-        self.v.fill(0.0);
-        for q in 0..p {
-            if !self.touching[j * p + q] {
-                continue;
-            }
-            let jf = self.jf[j * p + q];
-            for (a, d) in jf.iter().enumerate() {
-                let mut col = self.v.column_mut(2 * q + a);
-                for i in 0..n_eta {
-                    col[i] = d[0] * self.motion[(4 * q, i)] + d[1] * self.motion[(4 * q + 1, i)];
-                }
-                col[n_eta + 2 * q] = d[2];
-                col[n_eta + 2 * q + 1] = d[3];
-            }
-        }
     }
 }
 
@@ -594,13 +625,10 @@ impl RotorProcess {
             self.contact_at[j] = false;
             for p in 0..np {
                 let plane = &self.planes[p];
+                let z = self.eta.as_slice();
                 let dot = |r: usize| {
-                    m.motion
-                        .row(4 * p + r)
-                        .iter()
-                        .zip(self.eta.iter())
-                        .map(|(a, b)| a * b)
-                        .sum::<f64>()
+                    let col = &m.motion_t.as_slice()[(4 * p + r) * n_eta..(4 * p + r + 1) * n_eta];
+                    col.iter().zip(z).map(|(a, b)| a * b).sum::<f64>()
                 };
                 let motion = NodeMotion {
                     y: dot(0),
@@ -635,7 +663,13 @@ impl RotorProcess {
 
     /// `values ← [L | R]` of `Λ_N = Φ^N + L Rᵀ` in modal coordinates (see
     /// [`ModalForm`]): term `a` (the `a`-th contact sub-step `j`) has
-    /// `L = W_{N-1-j}` and `R = ρ_jᵀ`; unused terms stay zero.
+    /// `L = W_{N-1-j}` and `R = ρ_jᵀ`; unused terms stay zero. With more
+    /// contact terms than the rank `k` of `[W_0 … W_{N-1}]`, the compressed
+    /// form `L = Q`, `R = Σ_j ρ_jᵀ B_{N-1-j}ᵀ` (rank `k`) is used instead.
+    ///
+    /// `ρ_j = J_j (C Φ^j) + Σ_{i<j} (J_j (C W_{j-1-i})) ρ_i`: the
+    /// coefficients are `2p × 2p` products of constants, so a pair costs
+    /// one `2p × 2p` by `2p × n` product.
     fn modal_jacobian(&mut self, values: &mut DMatrix<f64>) {
         let mut m = self.modal.take().expect("modal form");
         let n_sub = self.substeps;
@@ -645,32 +679,60 @@ impl RotorProcess {
         let n = self.n;
         self.contact_list.clear();
         self.contact_list.extend((0..n_sub).filter(|&j| self.contact_at[j]));
-        for a in 0..self.contact_list.len() {
-            let j = self.contact_list[a];
-            m.fill_v(j, self.n_eta);
-            values.columns_mut(a * w2, w2).copy_from(&m.w[n_sub - 1 - j]);
-            for k in 0..w2 {
-                // ρ_j[k, :]ᵀ = Φ^jᵀ V[:, k] + Σ_{b < a} Σ_k' (V[:, k]ᵀ W_{j-1-i}[:, k']) ρ_i[k', :]ᵀ
-                if m.v.column(k).iter().all(|v| *v == 0.0) {
-                    continue;
-                }
-                m.powers[j].mul_transpose_vec(m.v.column(k).as_slice(), &mut m.row);
-                for b in 0..a {
-                    let i = self.contact_list[b];
-                    let wl = &m.w[j - 1 - i];
-                    for kk in 0..w2 {
-                        let c: f64 = m.v.column(k).dot(&wl.column(kk));
-                        if c != 0.0 {
-                            let src = values.column(rank + b * w2 + kk);
-                            for (r, s) in m.row.iter_mut().zip(src.iter()) {
-                                *r += c * s;
-                            }
+        let c = self.contact_list.len();
+        // J_j as a 2p × 4p matrix
+        let jmat = |m: &ModalForm, j: usize| {
+            let mut jj = DMatrix::zeros(w2, 4 * np);
+            for q in 0..np {
+                if m.touching[j * np + q] {
+                    for a in 0..2 {
+                        for k in 0..4 {
+                            jj[(2 * q + a, 4 * q + k)] = m.jf[j * np + q][a][k];
                         }
                     }
                 }
-                values.column_mut(rank + a * w2 + k).copy_from_slice(&m.row[..n]);
+            }
+            jj
+        };
+        for a in 0..c {
+            let j = self.contact_list[a];
+            let jj = jmat(&m, j);
+            // ρ_j = J_j (C Φ^j)  (2p × n), stored as columns of `rho`
+            let first = &jj * &m.cpow[j];
+            for k in 0..w2 {
+                m.rho.column_mut(a * w2 + k).copy_from(&first.row(k).transpose());
+            }
+            for b in 0..a {
+                let i = self.contact_list[b];
+                let coef = &jj * &m.cw[j - 1 - i];
+                let (done, mut rest) = m.rho.columns_range_pair_mut(0..a * w2, a * w2..(a + 1) * w2);
+                // rest (n × 2p) += done[:, b] (n × 2p) coefᵀ
+                rest.gemm(1.0, &done.columns(b * w2, w2), &coef.transpose(), 1.0);
             }
         }
+        let k = m.q_basis.ncols();
+        if n_sub > 1 && c * w2 > k {
+            values.columns_mut(0, k).copy_from(&m.q_basis);
+            let mut r = values.columns_mut(rank, k);
+            for a in 0..c {
+                let j = self.contact_list[a];
+                r.gemm(
+                    1.0,
+                    &m.rho.columns(a * w2, w2),
+                    &m.b_coef[n_sub - 1 - j].transpose(),
+                    1.0,
+                );
+            }
+        } else {
+            for a in 0..c {
+                let j = self.contact_list[a];
+                values.columns_mut(a * w2, w2).copy_from(&m.w[n_sub - 1 - j]);
+                values
+                    .columns_mut(rank + a * w2, w2)
+                    .copy_from(&m.rho.columns(a * w2, w2));
+            }
+        }
+        let _ = n;
         self.modal = Some(m);
     }
 
@@ -1053,6 +1115,11 @@ mod tests {
             };
             let err_phi = (&phi_back - &phys.phi).amax() / phys.phi.amax();
             let (cond, sizes) = modal.modal_blocks().map(|(c, s)| (c, s.to_vec())).unwrap();
+            let rank_w = modal.modal.as_ref().unwrap().q_basis.ncols();
+            if substeps > 1 {
+                // the compressed factor is taken (2 terms per contact sub-step > rank_w)
+                assert!(rank_w < 2 * substeps, "rank {rank_w}");
+            }
             assert_eq!(sizes.iter().sum::<usize>(), 72);
             let n = x.len();
             let xm = modal.state_from_physical(&x);
@@ -1080,9 +1147,13 @@ mod tests {
             // Compare in physical coordinates: S Jm S⁻¹ against Jp.
             let jm_phys = &s * &jm * &s_inv;
             let err_j = (&jm_phys - &jp).amax() / jp.amax();
+            let contact = modal.contact_at.iter().filter(|c| **c).count();
             println!(
-                "substeps {substeps}: cond(T) {cond:.1}, blocks {sizes:?}: Φ {err_phi:.2e}, state {err_x:.2e}, Jacobian {err_j:.2e}"
+                "substeps {substeps}: cond(T) {cond:.1}, blocks {sizes:?}, rank of W {rank_w}, contact sub-steps {contact}: Φ {err_phi:.2e}, state {err_x:.2e}, Jacobian {err_j:.2e}"
             );
+            if substeps > 1 {
+                assert!(2 * contact > rank_w, "compressed form used");
+            }
             assert!(err_phi <= 1e-11, "substeps {substeps}: Φ {err_phi:e}");
             assert!(err_x <= 1e-9, "substeps {substeps}: state {err_x:e}");
             assert!(err_j <= 1e-11, "substeps {substeps}: Jacobian {err_j:e}");

@@ -160,9 +160,29 @@ impl BlockDiagonalMatrix {
         a
     }
 
-    /// `out ← Λ x` (`O(n b̄)`).
+    /// `out ← Λ x` (`O(n b̄)`): the tridiagonal part in one pass, the
+    /// blocks larger than 2 by `gemv`.
     pub fn mul_vec(&self, x: &DVector<f64>, out: &mut DVector<f64>) {
-        for (s, b) in &self.blocks {
+        let n = self.n;
+        let (xs, o) = (x.as_slice(), out.as_mut_slice());
+        if n == 1 {
+            o[0] = self.diag[0] * xs[0];
+        } else {
+            o[0] = self.diag[0] * xs[0] + self.sup[0] * xs[1];
+            o[n - 1] = self.diag[n - 1] * xs[n - 1] + self.sub[n - 1] * xs[n - 2];
+            let it = o[1..n - 1]
+                .iter_mut()
+                .zip(&self.diag[1..n - 1])
+                .zip(&self.sub[1..n - 1])
+                .zip(&self.sup[1..n - 1])
+                .zip(&xs[0..n - 2])
+                .zip(&xs[1..n - 1])
+                .zip(&xs[2..n]);
+            for ((((((y, d), lo), up), xm), x0), xp) in it {
+                *y = d * x0 + lo * xm + up * xp;
+            }
+        }
+        for (s, b) in self.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
             let l = b.nrows();
             let mut dst = out.rows_mut(*s, l);
             dst.gemv(1.0, b, &x.rows(*s, l), 0.0);
