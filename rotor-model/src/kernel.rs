@@ -59,6 +59,7 @@ impl PaddedMatrix {
 
     /// `y[..rows] ← M w` (see the module docs); `y[rows..]` is not
     /// touched.
+    #[cfg(test)]
     pub(crate) fn mul_vec(&self, arch: pulp::Arch, w: &[f64], y: &mut [f64]) {
         self.mul_vec2(arch, w, &[], y)
     }
@@ -93,6 +94,16 @@ impl pulp::WithSimd for MulVec<'_> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let Self { m, w1, w2, y } = self;
+        mul_vec2_inline(m, w1, w2, y);
+    }
+}
+
+/// The body of [`PaddedMatrix::mul_vec2`], for callers that are already
+/// inside a `pulp` dispatch (inlined into their instruction set). The
+/// matrix must have at least one column.
+#[inline(always)]
+pub(crate) fn mul_vec2_inline(m: &PaddedMatrix, w1: &[f64], w2: &[f64], y: &mut [f64]) {
+    {
         let chunks = m.ld / LANES;
         let mut c0 = 0;
         while c0 < chunks {
@@ -180,6 +191,14 @@ impl pulp::WithSimd for Dot<'_> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
         let Self { a, b } = self;
+        dot_inline(a, b)
+    }
+}
+
+/// The body of [`dot`] for callers inside a `pulp` dispatch.
+#[inline(always)]
+pub(crate) fn dot_inline(a: &[f64], b: &[f64]) -> f64 {
+    {
         let full = a.len() / LANES * LANES;
         let mut acc = [0.0f64; LANES];
         for (ca, cb) in a[..full].chunks_exact(LANES).zip(b[..full].chunks_exact(LANES)) {
@@ -198,33 +217,10 @@ impl pulp::WithSimd for Dot<'_> {
 /// `y_i += d_i z_i + l_i z_(i−1) + u_i z_(i+1)` (in that order; the
 /// missing neighbours of the first and last entry count as 0): the 1×1 and
 /// 2×2 diagonal blocks of the modal step (`l`, `u` are zero outside the 2×2
-/// blocks).
-pub(crate) fn tri_add(arch: pulp::Arch, d: &[f64], l: &[f64], u: &[f64], z: &[f64], y: &mut [f64]) {
-    let n = d.len();
-    assert!(
-        l.len() == n && u.len() == n && z.len() == n && y.len() >= n,
-        "tri_add lengths"
-    );
-    if n == 0 {
-        return;
-    }
-    arch.dispatch(TriAdd { d, l, u, z, y });
-}
-
-struct TriAdd<'a> {
-    d: &'a [f64],
-    l: &'a [f64],
-    u: &'a [f64],
-    z: &'a [f64],
-    y: &'a mut [f64],
-}
-
-impl pulp::WithSimd for TriAdd<'_> {
-    type Output = ();
-
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let Self { d, l, u, z, y } = self;
+/// blocks), for callers inside a `pulp` dispatch (`n` ≥ 1).
+#[inline(always)]
+pub(crate) fn tri_add_inline(d: &[f64], l: &[f64], u: &[f64], z: &[f64], y: &mut [f64]) {
+    {
         let n = d.len();
         if n == 1 {
             y[0] += d[0] * z[0] + l[0] * 0.0 + u[0] * 0.0;

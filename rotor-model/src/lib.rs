@@ -28,5 +28,5 @@ pub use error::ModelError;
 pub use linear::LinearMethod;
 pub use model::{InputLayout, Rotor, UnbalanceHermite};
 pub use presets::Table1Reading;
-pub use truth::{InitialCondition, TruthIntegrator, TruthSettings, TruthState};
+pub use truth::{InitialCondition, MODAL_TAG, TruthIntegrator, TruthSettings, TruthState};
 pub use whirl::{Rub, Whirl, WhirlSummary, WhirlWindow};

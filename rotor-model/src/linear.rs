@@ -21,7 +21,7 @@
 //! calls it replaced (kept for [`LinearMethod::Full`] and as the test's
 //! reference).
 //!
-//! [`LinearMethod::Modal`] (the default, `modal_step.rs`) steps the
+//! [`LinearMethod::Modal`] (`modal_step.rs`) steps the
 //! block-diagonal coordinates z of [`crate::block_diagonalize`], η = T z. A
 //! plain eigenvector basis would be ill-conditioned here: with the
 //! stiffness-proportional damping α = 0.002 s every bending mode above
@@ -42,7 +42,8 @@ use crate::modal_step::{ModalLinear, ModalScratch};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LinearMethod {
-    /// Plane by plane: one product per decoupled block of A.
+    /// Plane by plane: one product per decoupled block of A (default).
+    #[default]
     Blocked,
     /// One full n×n product per step (the naive baseline).
     Full,
@@ -55,9 +56,7 @@ pub enum LinearMethod {
     /// [`crate::block_diagonalize`]: one small product per block of Λ, the
     /// 1×1 and 2×2 blocks by one three-diagonal kernel, the probed
     /// coordinates as dot products with rows of T (`modal_step.rs`). Equal
-    /// to [`LinearMethod::Blocked`] up to rounding amplified by cond(T)
-    /// (default).
-    #[default]
+    /// to [`LinearMethod::Blocked`] up to rounding amplified by cond(T).
     Modal,
 }
 
@@ -154,12 +153,26 @@ impl Linear {
         }
     }
 
-    /// One sub-step of the internal coordinates.
+    /// One sub-step of the internal coordinates, then the physical
+    /// coordinates `probe_coords` of the new state into `probe_vals`.
     #[inline]
-    pub(crate) fn step(&self, q: &mut DVector<f64>, scratch: &mut LinearScratch, u0: &[f64], c_hi: &[f64]) {
+    pub(crate) fn step(
+        &self,
+        q: &mut DVector<f64>,
+        scratch: &mut LinearScratch,
+        u0: &[f64],
+        c_hi: &[f64],
+        probe_coords: &[usize],
+        probe_vals: &mut [f64],
+    ) {
         match (self, scratch) {
-            (Self::Permuted(p), LinearScratch::Permuted(s)) => p.step(q, s, u0, c_hi),
-            (Self::Modal(m), LinearScratch::Modal(s)) => m.step(q, s, u0, c_hi),
+            (Self::Permuted(p), LinearScratch::Permuted(s)) => {
+                p.step(q, s, u0, c_hi);
+                for (v, &i) in probe_vals.iter_mut().zip(probe_coords) {
+                    *v = q[p.pos[i]];
+                }
+            }
+            (Self::Modal(m), LinearScratch::Modal(s)) => m.step(q, s, u0, c_hi, probe_coords, probe_vals),
             _ => unreachable!("scratch of another linear method"),
         }
     }

@@ -21,7 +21,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::ModelError;
 use crate::discretize::discretize_polynomial;
-use crate::kernel::{PaddedMatrix, dot, tri_add};
+use crate::kernel::{PaddedMatrix, dot, mul_vec2_inline, tri_add_inline};
 
 /// Modal stepper. Internal coordinates z: component by component, in each
 /// the small (1×1, 2×2) blocks first, then the dense blocks.
@@ -269,30 +269,80 @@ impl ModalLinear {
         dot(self.arch, row, &z.as_slice()[r.clone()])
     }
 
-    /// z ← Φ z + Γ₀ u0 + Γ_hi c_hi, block by block.
-    pub(crate) fn step(&self, q: &mut DVector<f64>, s: &mut ModalScratch, u0: &[f64], c_hi: &[f64]) {
-        for c in &self.comps {
+    /// z ← Φ z + Γ₀ u0 + Γ_hi c_hi, block by block, then the physical
+    /// coordinates `probe_coords` of the new state into `probe_vals`; one
+    /// `pulp` dispatch for the whole sub-step.
+    pub(crate) fn step(
+        &self,
+        q: &mut DVector<f64>,
+        s: &mut ModalScratch,
+        u0: &[f64],
+        c_hi: &[f64],
+        probe_coords: &[usize],
+        probe_vals: &mut [f64],
+    ) {
+        let ModalScratch { next, w_in } = s;
+        self.arch.dispatch(StepOp {
+            me: self,
+            z: q.as_slice(),
+            next: next.as_mut_slice(),
+            w_in,
+            u0,
+            c_hi,
+        });
+        std::mem::swap(q, next);
+        for (v, &i) in probe_vals.iter_mut().zip(probe_coords) {
+            *v = self.coordinate(i, q);
+        }
+    }
+}
+
+/// The block products of one sub-step as one `pulp` operation.
+struct StepOp<'a> {
+    me: &'a ModalLinear,
+    z: &'a [f64],
+    next: &'a mut [f64],
+    w_in: &'a mut [f64],
+    u0: &'a [f64],
+    c_hi: &'a [f64],
+}
+
+impl pulp::WithSimd for StepOp<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self {
+            me,
+            z,
+            next,
+            w_in,
+            u0,
+            c_hi,
+        } = self;
+        for c in &me.comps {
             let n_in = c.u0_cols.len() + c.hi_cols.len();
-            for (slot, &j) in s.w_in.iter_mut().zip(&c.u0_cols) {
+            for (slot, &j) in w_in.iter_mut().zip(&c.u0_cols) {
                 *slot = u0[j];
             }
-            for (slot, &j) in s.w_in[c.u0_cols.len()..].iter_mut().zip(&c.hi_cols) {
+            for (slot, &j) in w_in[c.u0_cols.len()..].iter_mut().zip(&c.hi_cols) {
                 *slot = c_hi[j];
             }
-            let w_in = &s.w_in[..n_in];
-            let z = q.as_slice();
-            let next = s.next.as_mut_slice();
+            let w_in = &w_in[..n_in];
             if c.small > 0 {
                 let r = c.range.start..c.range.start + c.small;
                 let y = &mut next[r.clone()];
-                c.g_small.mul_vec(self.arch, w_in, y);
-                tri_add(self.arch, &c.d, &c.l, &c.u, &z[r], y);
+                if n_in > 0 {
+                    mul_vec2_inline(&c.g_small, w_in, &[], y);
+                } else {
+                    y.fill(0.0);
+                }
+                tri_add_inline(&c.d, &c.l, &c.u, &z[r], y);
             }
             for b in &c.dense {
                 let r = b.start..b.start + b.len;
-                b.fused.mul_vec2(self.arch, &z[r.clone()], w_in, &mut next[r]);
+                mul_vec2_inline(&b.fused, &z[r.clone()], w_in, &mut next[r]);
             }
         }
-        std::mem::swap(q, &mut s.next);
     }
 }

@@ -55,9 +55,8 @@ pub struct TruthSettings {
     pub initial: InitialCondition,
     /// Start time t0 in s (default: 0). The speed profile's time is t − t0.
     pub start_time: f64,
-    /// Representation of the linear part (default: modal, the
-    /// block-diagonal form; `tests/linear_methods.rs` checks it against the
-    /// plane-blocked form).
+    /// Representation of the linear part (default: blocked by plane; see
+    /// [`LinearMethod`]).
     pub linear: LinearMethod,
 }
 
@@ -67,7 +66,7 @@ impl Default for TruthSettings {
             step: 1e-5,
             initial: InitialCondition::Rest,
             start_time: 0.0,
-            linear: LinearMethod::Modal,
+            linear: LinearMethod::Blocked,
         }
     }
 }
@@ -99,13 +98,12 @@ impl TruthSettings {
 pub struct TruthState {
     /// Sub-steps taken since t0.
     pub k: u64,
-    /// The linear method whose internal coordinates `coords` holds (a
-    /// snapshot restores only into an integrator of the same method;
-    /// snapshots written before this field existed are Blocked).
-    #[serde(default = "blocked")]
-    pub linear: LinearMethod,
     /// Internal coordinates: η permuted plane by plane (Blocked,
-    /// BlockedGemv), η (Full), or the modal coordinates z, η = T z (Modal).
+    /// BlockedGemv), η (Full), or the modal coordinates z, η = T z, followed
+    /// by one tag value [`MODAL_TAG`] (Modal). The tag lets
+    /// [`TruthIntegrator::restore`] refuse a snapshot of another method
+    /// while the serialised layout of this struct stays the one of earlier
+    /// versions (the FMU's state bytes are postcard, positional).
     pub coords: Vec<f64>,
     /// φ at the current grid point (rad).
     pub phi: f64,
@@ -125,9 +123,8 @@ pub struct TruthState {
     pub first_contact: Option<f64>,
 }
 
-fn blocked() -> LinearMethod {
-    LinearMethod::Blocked
-}
+/// The last entry of the `coords` of a [`LinearMethod::Modal`] snapshot.
+pub const MODAL_TAG: f64 = -7.0e-300;
 
 /// The truth integrator. See the module docs.
 #[derive(Debug, Clone)]
@@ -221,7 +218,6 @@ impl TruthIntegrator {
             .collect();
         let n_states = rotor.n_states();
         let scratch = linear.scratch();
-        let method = settings.linear;
         let mut me = Self {
             rotor: rotor.clone(),
             u0: vec![0.0; layout.n_inputs],
@@ -231,7 +227,6 @@ impl TruthIntegrator {
             linear,
             state: TruthState {
                 k: 0,
-                linear: method,
                 coords: vec![],
                 phi: 0.0,
                 omega_input: None,
@@ -453,27 +448,36 @@ impl TruthIntegrator {
     pub fn snapshot(&self) -> TruthState {
         let mut s = self.state.clone();
         s.coords = self.q.as_slice().to_vec();
+        if self.settings.linear == LinearMethod::Modal {
+            s.coords.push(MODAL_TAG);
+        }
         s
     }
 
     /// Restores a snapshot taken from an integrator of the same rotor and
     /// settings.
     pub fn restore(&mut self, s: &TruthState) -> Result<(), ModelError> {
-        if s.linear != self.settings.linear {
+        let n = self.q.len();
+        let modal = self.settings.linear == LinearMethod::Modal;
+        let tagged = s.coords.len() == n + 1 && s.coords[n].to_bits() == MODAL_TAG.to_bits();
+        if (s.coords.len() == n && modal) || (tagged && !modal) {
             return Err(ModelError::bad(
-                "snapshot.linear",
-                format!("{:?}", s.linear),
+                "snapshot.coords",
+                if tagged {
+                    "modal coordinates"
+                } else {
+                    "permuted physical coordinates"
+                },
                 format!(
-                    "the integrator's linear method {:?} (internal coordinates differ between methods)",
+                    "a snapshot of the integrator's linear method {:?} (internal coordinates differ between methods)",
                     self.settings.linear
                 ),
             ));
         }
-        let n = self.q.len();
-        if s.coords.len() != n {
+        if s.coords.len() != n + usize::from(modal) || (modal && !tagged) {
             return Err(ModelError::Dimension {
                 what: "snapshot coordinates",
-                expected: n,
+                expected: n + usize::from(modal),
                 got: s.coords.len(),
             });
         }
@@ -486,7 +490,7 @@ impl TruthIntegrator {
                 got: s.contact_params.len(),
             });
         }
-        self.q.copy_from_slice(&s.coords);
+        self.q.copy_from_slice(&s.coords[..n]);
         self.state = s.clone();
         self.state.coords.clear();
         self.carry.k = u64::MAX;
@@ -628,8 +632,14 @@ impl TruthIntegrator {
             self.u0[cols.start] = f.fy;
             self.u0[cols.start + 1] = f.fx;
         }
-        self.linear.step(&mut self.q, &mut self.scratch, &self.u0, &self.c_hi);
-        self.refresh_probes();
+        self.linear.step(
+            &mut self.q,
+            &mut self.scratch,
+            &self.u0,
+            &self.c_hi,
+            &self.probe_coords,
+            &mut self.probe_vals,
+        );
         self.state.k = k + 1;
         self.state.phi = phi1;
         let (y, x) = self.monitor_yx();

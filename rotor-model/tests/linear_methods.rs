@@ -180,8 +180,8 @@ fn modal_rub_statistics_equal_blocked() {
     }
 }
 
-/// A snapshot restores only into an integrator of the same linear method;
-/// an old snapshot without the field reads as Blocked.
+/// A snapshot restores only into an integrator of the same linear method
+/// (Modal coordinates end in `MODAL_TAG`).
 #[test]
 fn restore_across_methods_is_refused() {
     let rotor = Rotor::new(presets::paper()).unwrap();
@@ -190,9 +190,11 @@ fn restore_across_methods_is_refused() {
     blocked.advance_to(0.01);
     modal.advance_to(0.01);
     let err = modal.restore(&blocked.snapshot()).unwrap_err();
-    assert!(err.to_string().contains("snapshot.linear"), "{err}");
-    assert!(blocked.restore(&modal.snapshot()).is_err());
-    assert_eq!(modal.snapshot().linear, LinearMethod::Modal);
+    assert!(err.to_string().contains("linear method"), "{err}");
+    let err = blocked.restore(&modal.snapshot()).unwrap_err();
+    assert!(err.to_string().contains("modal coordinates"), "{err}");
+    assert_eq!(modal.snapshot().coords.last(), Some(&rotor_model::MODAL_TAG));
+    assert_eq!(modal.snapshot().coords.len(), rotor.n_states() + 1);
 }
 
 /// Modal: snapshot and restore are bit-exact through the rub, and
