@@ -676,6 +676,8 @@ pub struct SparseBackend {
     w: DMatrix<f64>,
     gathered: DMatrix<f64>,
     scratch: Option<MemBuffer>,
+    /// Panels of the banded predict's second half.
+    panels: Vec<f64>,
 }
 
 impl std::fmt::Debug for SparseBackend {
@@ -710,8 +712,11 @@ impl SparseBackend {
     /// out = (Φ Gᵀ)ᵀ + G[:, J] Dᵀ = G Fᵀ = F P Fᵀ   (rows of Y₂ copied un-permuted)
     /// ```
     ///
-    /// One transpose, as in the faer path; the other reorderings are row
-    /// copies fused into the products.
+    /// The second half runs chunk by chunk of 32 columns of the result
+    /// (`band::second_half`): the chunk's 32 rows of `G` transposed into a
+    /// panel, `Π R Gᵀ` on the panel, the band sweeps on it and the rank-r
+    /// term added on the way out, all in L2; no `n × n` transpose or second
+    /// `n × n` intermediate.
     #[allow(clippy::too_many_arguments)]
     fn predict_banded(
         &mut self,
@@ -723,40 +728,38 @@ impl SparseBackend {
         out: &mut DMatrix<f64>,
     ) {
         let n = p.nrows();
-        if self.gathered.shape() != (n, columns.len()) {
-            self.gathered = DMatrix::zeros(n, columns.len());
-        }
         let y = self.g.as_mut_slice();
         band::csr_times_rows(&band.r_ptr, &band.r_col, &band.r_val, p.as_slice(), y, n);
         band.lu.solve_rows(y, n);
-        // G[i, j] = Y₁[pos(i), j], in tiles.
-        const T: usize = 32;
-        let w = self.w.as_mut_slice();
-        for j0 in (0..n).step_by(T) {
-            for i0 in (0..n).step_by(T) {
-                for i in i0..(i0 + T).min(n) {
-                    let src = &y[band.pos[i] * n..band.pos[i] * n + n];
-                    for j in j0..(j0 + T).min(n) {
-                        w[j * n + i] = src[j];
+        // G = Φ P + D P[:, J]ᵀ (P symmetric: F P = Φ P + D P[J, :]), rows in
+        // band order: row p of y is row order[p] of G.
+        let ps = p.as_slice();
+        for (pp, &i) in band.order.iter().enumerate() {
+            let row = &mut y[pp * n..(pp + 1) * n];
+            for (c, &jc) in columns.iter().enumerate() {
+                let d = values[(i, c)];
+                if d != 0.0 {
+                    for (x, &v) in row.iter_mut().zip(&ps[jc * n..(jc + 1) * n]) {
+                        *x += d * v;
                     }
                 }
             }
         }
-        if !columns.is_empty() {
-            gather_columns(p, columns, &mut self.gathered);
-            self.w.gemm(1.0, values, &self.gathered.transpose(), 1.0);
-        }
-        let y = self.g.as_mut_slice();
-        band::csr_times_rows(&band.r_ptr, &band.r_col, &band.r_val, self.w.as_slice(), y, n);
-        band.lu.solve_rows(y, n);
-        let o = out.as_mut_slice();
-        for (p_, &i) in band.order.iter().enumerate() {
-            o[i * n..(i + 1) * n].copy_from_slice(&y[p_ * n..(p_ + 1) * n]);
-        }
-        if !columns.is_empty() {
-            gather_columns(&self.w, columns, &mut self.gathered);
-            out.gemm(1.0, &self.gathered, &values.transpose(), 1.0);
-        }
+        band::second_half(
+            band::SecondHalf {
+                lu: &band.lu,
+                order: &band.order,
+                pos: &band.pos,
+                r_ptr: &band.r_ptr,
+                r_col: &band.r_col,
+                r_val: &band.r_val,
+                g: y,
+                columns,
+                values: values.as_slice(),
+                out: out.as_mut_slice(),
+            },
+            &mut self.panels,
+        );
         add_and_symmetrise_tiled(out, q);
     }
 
@@ -1244,6 +1247,20 @@ mod band {
         }
     }
 
+    /// `W` values of `b` from `start`, times `scale` if given. A function,
+    /// not a closure, so that it is inlined into the vectorised sweep (the
+    /// closure was not, and ran on SSE registers: `perf annotate`).
+    #[inline(always)]
+    fn load_row<const W: usize>(b: &[f64], start: usize, scale: Option<f64>) -> [f64; W] {
+        let mut v: [f64; W] = b[start..start + W].try_into().expect("W values");
+        if let Some(s) = scale {
+            for x in &mut v {
+                *x *= s;
+            }
+        }
+        v
+    }
+
     /// Forward and back substitution on columns `c0 .. c0 + W` of `b`
     /// (`n` rows of `ncols`), through `panel` (`n W` values or more); with
     /// `perm = (order, scale)` position `p` is row `order[p]` of `b`,
@@ -1259,16 +1276,7 @@ mod band {
     ) {
         let (n, kl, ku) = (lu.n, lu.kl, lu.ku);
         let src = |i: usize| perm.map_or(i, |(o, _)| o[i]) * ncols + c0;
-        let load = |b: &[f64], i: usize| -> [f64; W] {
-            let mut v: [f64; W] = b[src(i)..src(i) + W].try_into().expect("W values");
-            if let Some((o, s)) = perm {
-                let s = s[o[i]];
-                for x in &mut v {
-                    *x *= s;
-                }
-            }
-            v
-        };
+        let load = |b: &[f64], i: usize| load_row::<W>(b, src(i), perm.map(|(o, s)| s[o[i]]));
         let at = |i: usize| i * W;
         if lu.swapped {
             // Column form, exchanges interleaved (LAPACK gbtrs).
@@ -1324,6 +1332,109 @@ mod band {
             }
             panel[at(i)..at(i) + W].copy_from_slice(&acc);
             b[src(i)..src(i) + W].copy_from_slice(&acc);
+        }
+    }
+
+    /// The banded predict's second half (see `predict_banded`).
+    pub(super) struct SecondHalf<'a> {
+        pub(super) lu: &'a BandLu,
+        pub(super) order: &'a [usize],
+        pub(super) pos: &'a [usize],
+        pub(super) r_ptr: &'a [usize],
+        pub(super) r_col: &'a [usize],
+        pub(super) r_val: &'a [f64],
+        /// `G` by rows in band order (row `p` is row `order[p]` of `G`).
+        pub(super) g: &'a [f64],
+        pub(super) columns: &'a [usize],
+        /// `D`, `n × r` column-major.
+        pub(super) values: &'a [f64],
+        /// `F P Fᵀ` before symmetrisation (`n × n`).
+        pub(super) out: &'a mut [f64],
+    }
+
+    /// `out ← G Fᵀ` chunk by chunk: for columns `j0 .. j0 + W` of
+    /// `Φ Gᵀ`, `T = G[j0.., :]ᵀ` (a panel), `Y = Π R T`, `Y ← (Π L Πᵀ)⁻¹ Y`,
+    /// and `out[i, j0 + l] = Y[pos(i), l] + Σ_c D[i, c] G[j0 + l, J_c]`, with
+    /// `out` read as row-major: its column-major reading is
+    /// `(Φ Gᵀ + D G[:, J]ᵀ)ᵀ = G Fᵀ`.
+    pub(super) fn second_half(args: SecondHalf<'_>, panels: &mut Vec<f64>) {
+        let n = args.lu.n;
+        panels.resize(3 * n * CHUNK + CHUNK * args.columns.len(), 0.0);
+        pulp::Arch::new().dispatch(SecondHalfOp { args, panels });
+    }
+
+    struct SecondHalfOp<'a, 'b> {
+        args: SecondHalf<'a>,
+        panels: &'b mut [f64],
+    }
+
+    impl pulp::WithSimd for SecondHalfOp<'_, '_> {
+        type Output = ();
+
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let Self { mut args, panels } = self;
+            let n = args.lu.n;
+            let mut j0 = 0;
+            while j0 < n {
+                if j0 + CHUNK <= n {
+                    half_chunk::<CHUNK>(&mut args, panels, j0);
+                    j0 += CHUNK;
+                } else if j0 + TAIL <= n {
+                    half_chunk::<TAIL>(&mut args, panels, j0);
+                    j0 += TAIL;
+                } else {
+                    half_chunk::<1>(&mut args, panels, j0);
+                    j0 += 1;
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn half_chunk<const W: usize>(a: &mut SecondHalf<'_>, panels: &mut [f64], j0: usize) {
+        let n = a.lu.n;
+        let r = a.columns.len();
+        let (t, rest) = panels.split_at_mut(n * CHUNK);
+        let (y, rest) = rest.split_at_mut(n * CHUNK);
+        let (scratch, gj) = rest.split_at_mut(n * CHUNK);
+        let (t, y) = (&mut t[..n * W], &mut y[..n * W]);
+        // T[k][l] = G[j0 + l, k]
+        for l in 0..W {
+            let src = &a.g[a.pos[j0 + l] * n..a.pos[j0 + l] * n + n];
+            for (k, &v) in src.iter().enumerate() {
+                t[k * W + l] = v;
+            }
+        }
+        // Y[p] = Σ_q R[order[p], col_q] T[col_q]  (the sums of csr_times_rows)
+        for (p, yp) in y.chunks_exact_mut(W).enumerate() {
+            let mut acc = [0.0f64; W];
+            for q in a.r_ptr[p]..a.r_ptr[p + 1] {
+                let v = a.r_val[q];
+                let tk = &t[a.r_col[q] * W..a.r_col[q] * W + W];
+                for l in 0..W {
+                    acc[l] += v * tk[l];
+                }
+            }
+            yp.copy_from_slice(&acc);
+        }
+        sweep::<W>(a.lu, y, W, 0, scratch, None);
+        // G[j0 + l, J_c]
+        for l in 0..W {
+            for (c, &jc) in a.columns.iter().enumerate() {
+                gj[l * r + c] = a.g[a.pos[j0 + l] * n + jc];
+            }
+        }
+        for (p, yp) in y.chunks_exact(W).enumerate() {
+            let i = a.order[p];
+            let dst = &mut a.out[i * n + j0..i * n + j0 + W];
+            for l in 0..W {
+                let mut v = yp[l];
+                for c in 0..r {
+                    v += a.values[c * n + i] * gj[l * r + c];
+                }
+                dst[l] = v;
+            }
         }
     }
 
