@@ -266,6 +266,22 @@ pub(crate) mod simd {
             }
             for ib in (jb + B..n).step_by(B) {
                 let iw = B.min(n - ib);
+                if iw == B && jw == B {
+                    // full tile, fixed sizes (unrolled, no bounds checks)
+                    for (c, row) in buf.iter_mut().enumerate() {
+                        let at = (jb + c) * n + ib;
+                        let col: &[f64; B] = a[at..at + B].try_into().expect("tile column");
+                        *row = *col;
+                    }
+                    for r in 0..B {
+                        let at = (ib + r) * n + jb;
+                        let dst: &mut [f64; B] = (&mut a[at..at + B]).try_into().expect("tile row");
+                        for (d, row) in dst.iter_mut().zip(&buf) {
+                            *d = row[r];
+                        }
+                    }
+                    continue;
+                }
                 // lower tile rows ib.., columns jb..: buf[c][r] = a[ib + r, jb + c]
                 for (c, row) in buf.iter_mut().enumerate().take(jw) {
                     let col = &a[(jb + c) * n + ib..(jb + c) * n + ib + iw];
