@@ -57,23 +57,17 @@ impl PaddedMatrix {
         self.cols
     }
 
-    /// `y[..rows] ← M w` (see the module docs); `y[rows..]` is not
-    /// touched.
-    #[cfg(test)]
+    /// `y[..rows] ← M w` (see the module docs). `y` must hold `ld` values
+    /// (the padding rows get zeros): every chunk of 8 rows is stored whole,
+    /// the layout the plane-blocked step uses.
     pub(crate) fn mul_vec(&self, arch: pulp::Arch, w: &[f64], y: &mut [f64]) {
-        self.mul_vec2(arch, w, &[], y)
-    }
-
-    /// `y[..rows] ← M [w1; w2]` without forming [w1; w2] (the same sums in
-    /// the same order as [`PaddedMatrix::mul_vec`] of the joined vector).
-    pub(crate) fn mul_vec2(&self, arch: pulp::Arch, w1: &[f64], w2: &[f64], y: &mut [f64]) {
-        assert_eq!(w1.len() + w2.len(), self.cols, "w length");
-        assert!(y.len() >= self.rows, "y length");
+        assert_eq!(w.len(), self.cols, "w length");
+        assert!(y.len() >= self.ld, "y length");
         if self.cols == 0 {
             y[..self.rows].fill(0.0);
             return;
         }
-        arch.dispatch(MulVec { m: self, w1, w2, y });
+        arch.dispatch(MulVecPadded { m: self, w, y });
     }
 }
 
@@ -81,26 +75,67 @@ impl PaddedMatrix {
 /// instruction set and inlined into a function compiled for it, so the
 /// plain loops below are vectorised with AVX2 or AVX-512. (A closure is not
 /// enough: its body stays a separate function compiled for the baseline.)
-struct MulVec<'a> {
+struct MulVecPadded<'a> {
     m: &'a PaddedMatrix,
-    w1: &'a [f64],
-    w2: &'a [f64],
+    w: &'a [f64],
     y: &'a mut [f64],
 }
 
-impl pulp::WithSimd for MulVec<'_> {
+impl pulp::WithSimd for MulVecPadded<'_> {
     type Output = ();
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let Self { m, w1, w2, y } = self;
-        mul_vec2_inline(m, w1, w2, y);
+        let Self { m, w, y } = self;
+        let chunks = m.ld / LANES;
+        let mut c0 = 0;
+        while c0 < chunks {
+            let g = (chunks - c0).min(MAX_GROUP);
+            match g {
+                1 => group_padded::<1>(m, c0, w, y),
+                2 => group_padded::<2>(m, c0, w, y),
+                3 => group_padded::<3>(m, c0, w, y),
+                4 => group_padded::<4>(m, c0, w, y),
+                5 => group_padded::<5>(m, c0, w, y),
+                _ => group_padded::<MAX_GROUP>(m, c0, w, y),
+            }
+            c0 += g;
+        }
     }
 }
 
-/// The body of [`PaddedMatrix::mul_vec2`], for callers that are already
-/// inside a `pulp` dispatch (inlined into their instruction set). The
-/// matrix must have at least one column.
+/// Rows `8 c0 .. 8 (c0 + G)` of `M w`, accumulated in registers, stored
+/// whole (padding rows included).
+#[inline(always)]
+fn group_padded<const G: usize>(m: &PaddedMatrix, c0: usize, w: &[f64], y: &mut [f64]) {
+    let r0 = c0 * LANES;
+    let span = G * LANES;
+    let mut acc = [[0.0f64; LANES]; G];
+    let first = &m.data[r0..r0 + span];
+    let w0 = w[0];
+    for (c, a) in acc.iter_mut().enumerate() {
+        for (k, v) in a.iter_mut().enumerate() {
+            *v = first[c * LANES + k] * w0;
+        }
+    }
+    for (j, &wj) in w.iter().enumerate().skip(1) {
+        let col = &m.data[j * m.ld + r0..j * m.ld + r0 + span];
+        for (c, a) in acc.iter_mut().enumerate() {
+            for (k, v) in a.iter_mut().enumerate() {
+                *v += col[c * LANES + k] * wj;
+            }
+        }
+    }
+    for (c, a) in acc.iter().enumerate() {
+        y[r0 + c * LANES..r0 + (c + 1) * LANES].copy_from_slice(a);
+    }
+}
+
+/// `y[..rows] ← M [w1; w2]` without forming [w1; w2] (the same sums in the
+/// same order as [`PaddedMatrix::mul_vec`] of the joined vector; only the
+/// rows below `rows` are stored), for callers that are already inside a
+/// `pulp` dispatch (inlined into their instruction set). The matrix must
+/// have at least one column.
 #[inline(always)]
 pub(crate) fn mul_vec2_inline(m: &PaddedMatrix, w1: &[f64], w2: &[f64], y: &mut [f64]) {
     {

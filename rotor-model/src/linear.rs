@@ -198,6 +198,7 @@ pub(crate) struct Permuted {
 pub(crate) struct PermutedScratch {
     next: DVector<f64>,
     w: Vec<f64>,
+    y: Vec<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -289,9 +290,16 @@ impl Permuted {
     pub(crate) fn scratch(&self) -> PermutedScratch {
         let n = self.perm.len();
         let w = self.blocks.iter().map(|b| b.fused.cols()).max().unwrap_or(0);
+        let y = self
+            .blocks
+            .iter()
+            .map(|b| b.phi.nrows().div_ceil(8) * 8)
+            .max()
+            .unwrap_or(0);
         PermutedScratch {
             next: DVector::zeros(n),
             w: vec![0.0; w],
+            y: vec![0.0; y],
         }
     }
 
@@ -312,21 +320,18 @@ impl Permuted {
         }
         for b in &self.blocks {
             let len = b.phi.nrows();
-            let w = &mut scratch.w[..b.fused.cols() - len];
-            for (slot, &j) in w.iter_mut().zip(&b.u0_cols) {
+            let r = b.start..b.start + len;
+            let w = &mut scratch.w[..b.fused.cols()];
+            w[..len].copy_from_slice(&q.as_slice()[r.clone()]);
+            for (slot, &j) in w[len..].iter_mut().zip(&b.u0_cols) {
                 *slot = u0[j];
             }
-            let off = b.u0_cols.len();
+            let off = len + b.u0_cols.len();
             for (slot, &j) in w[off..].iter_mut().zip(&b.hi_cols) {
                 *slot = c_hi[j];
             }
-            let r = b.start..b.start + len;
-            b.fused.mul_vec2(
-                self.arch,
-                &q.as_slice()[r.clone()],
-                w,
-                &mut scratch.next.as_mut_slice()[r],
-            );
+            b.fused.mul_vec(self.arch, w, &mut scratch.y);
+            scratch.next.as_mut_slice()[r].copy_from_slice(&scratch.y[..len]);
         }
         std::mem::swap(q, &mut scratch.next);
     }
