@@ -1,9 +1,10 @@
 //! Truth-integrator benchmarks: the paper's 5 s run-up at the default 10 µs
 //! step (500,000 sub-steps, 72 states, rub from 0.66 s): the fused,
 //! vectorised plane-blocked product (default), the same blocks as a chain
-//! of nalgebra `gemv` calls (before the profile pass) and the full n×n
-//! product (the naive dense path); run-ups on both cores (regime-map
-//! throughput); one sub-step on finer meshes.
+//! of nalgebra `gemv` calls (before the profile pass), the full n×n
+//! product (the naive dense path) and the modal (block-diagonal) step;
+//! run-ups on both cores (regime-map throughput); 1000 sub-steps on finer
+//! meshes.
 //!
 //! `cargo bench -p rotor-model --bench truth`
 
@@ -42,6 +43,8 @@ fn paper_run(c: &mut Criterion) {
 /// Four 5 s run-ups (μ = 0.1, 0.2, 0.3, 0.5), two on each of two threads:
 /// the regime map's work (`validation::run_regime_map` runs one run-up per
 /// (μ, k_s) cell on every core). Run-ups per second = 4 / median.
+/// `4_runups` with the default linear method (Blocked), `4_runups_modal`
+/// with Modal.
 fn runups_two_threads(c: &mut Criterion) {
     let mut g = c.benchmark_group("truth_runups_2_threads");
     g.sample_size(10).warm_up_time(std::time::Duration::from_secs(1));
@@ -53,27 +56,37 @@ fn runups_two_threads(c: &mut Criterion) {
             Rotor::new(cfg).unwrap()
         })
         .collect();
-    g.bench_function("4_runups", |b| {
-        b.iter(|| {
-            std::thread::scope(|s| {
-                let handles: Vec<_> = rotors
-                    .chunks(2)
-                    .map(|pair| {
-                        s.spawn(move || {
-                            pair.iter()
-                                .map(|r| {
-                                    let mut sim = TruthIntegrator::new(r, TruthSettings::default()).unwrap();
-                                    sim.advance_to(5.0);
-                                    sim.contact_steps()[0]
-                                })
-                                .sum::<u64>()
+    for (id, method) in [
+        ("4_runups", LinearMethod::default()),
+        ("4_runups_modal", LinearMethod::Modal),
+    ] {
+        let rotors = &rotors;
+        g.bench_function(id, |b| {
+            b.iter(|| {
+                std::thread::scope(|s| {
+                    let handles: Vec<_> = rotors
+                        .chunks(2)
+                        .map(|pair| {
+                            s.spawn(move || {
+                                pair.iter()
+                                    .map(|r| {
+                                        let settings = TruthSettings {
+                                            linear: method,
+                                            ..Default::default()
+                                        };
+                                        let mut sim = TruthIntegrator::new(r, settings).unwrap();
+                                        sim.advance_to(5.0);
+                                        sim.contact_steps()[0]
+                                    })
+                                    .sum::<u64>()
+                            })
                         })
-                    })
-                    .collect();
-                handles.into_iter().map(|h| h.join().unwrap()).sum::<u64>()
+                        .collect();
+                    handles.into_iter().map(|h| h.join().unwrap()).sum::<u64>()
+                })
             })
-        })
-    });
+        });
+    }
     g.finish();
 }
 
