@@ -363,6 +363,15 @@ impl MovingHorizonEstimator {
     /// invalid `mhe` settings.
     pub fn new(rotor: &Rotor, settings: EstimatorSettings, mhe: MheSettings) -> Result<Self, EkfError> {
         mhe.validate()?;
+        if settings.coordinates != crate::Coordinates::Physical {
+            // The window reads the arrival EKF's state and covariance as the
+            // physical ζ = [η; k_s; μ].
+            return Err(EkfError::BadSetting {
+                name: "coordinates".into(),
+                value: format!("{:?}", settings.coordinates).to_lowercase(),
+                reason: "\"physical\" for the moving-horizon estimator (its window is written on the physical state)",
+            });
+        }
         let ekf = ContactForceEstimator::new(rotor, settings.clone(), StructuredFaer::default())?;
         let s_sub = mhe.force_substeps;
         // Known inputs on the force grid: the EKF's process model with

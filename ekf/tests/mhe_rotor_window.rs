@@ -226,3 +226,20 @@ fn settings_are_validated_and_read_from_toml() {
     let d = MheSettings::default();
     assert_eq!(MheSettings::from_toml_str(&d.to_toml_string()), Ok(d));
 }
+
+/// The window is written on the physical state: modal filter coordinates
+/// are refused with an error naming the field, not run with a wrong state.
+#[test]
+fn modal_coordinates_are_refused() {
+    let settings = EstimatorSettings {
+        coordinates: ekf::Coordinates::Modal,
+        ..EstimatorSettings::stabilised()
+    };
+    match MovingHorizonEstimator::new(&rotor(), settings, MheSettings::default()) {
+        Err(EkfError::BadSetting { name, value, .. }) => {
+            assert_eq!(name, "coordinates");
+            assert_eq!(value, "modal");
+        }
+        other => panic!("expected a BadSetting for coordinates, got {:?}", other.map(|_| ())),
+    }
+}
