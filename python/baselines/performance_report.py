@@ -67,10 +67,69 @@ def callgrind_top(path, k=6):
 
 
 GOALS = []
-STABILISED_HOW = "(to be written)"
+STABILISED_HOW = """How. Physical coordinates (`structured-faer`, `dense-*`): the sub-step Jacobians
+F_j = Φ + D_j E_Jᵀ differ from Φ in 4 columns, so their product is formed in low-rank
+form, Λ = Φ^N + Σ_j (Φ^{N−1−j} D_j) R_j with R_j the 4 rows J of the partial product,
+from precomputed powers of Φ (`ekf/src/rotor_process.rs`, test
+`low_rank_product_equals_the_chain_of_products`, 1e-12); the dense F P Fᵀ of the product
+remains. Modal coordinates (`modal`: `coordinates = "modal"` on `ekf::ModalBackend`):
+Φ_h and its powers are block diagonal and the contact correction of sub-step j is
+W_{N−1−j} Γ_c J_j with W_l = Φ^l Γ_c precomputed, so Λ_N = Φ^N + L Rᵀ; the 40 columns
+[W_0 … W_19] have numerical rank 20 (singular values fall to 3.4e-14 of the largest at
+the 20th, then 1e-17; only those below 1e-15 are dropped), so the correction has rank ≤ 20
+whatever the number of contact sub-steps, and the predict is the block sweeps of the
+paper step plus O(n² r) terms."""
 TRUTH_DEFAULT = "Blocked"
-SWEEP_NOTES = ""
-WHAT_IS_LEFT = "(to be written)"
+SWEEP_NOTES = """`modal` is `ekf::ModalBackend` on the `rotor_model::block_diagonalize` coordinates of
+the same trapezoidal step; `sparse-banded` is the sparse back end on the band LU of
+`docs/sparse-study.md`. The modal predict is O(n²) only while the blocks stay small: on
+fine meshes the slow roots of the overdamped modes crowd within 1e-4 of −1/α = −500 1/s
+and stay coupled: the largest dense block per bending plane has 14, 26, 75, 150, 301 states
+at 8, 16, 32, 64, 128 elements (about 0.29 n; `cargo run --release -p rotor-model --example
+block_diagonal`), so at 128 elements it is O(n b²) with b ≈ 300, not O(n²)."""
+WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where its time goes:
+
+- EKF `paper` step (fastest: `modal`). Callgrind of the modal step
+  (`ekf/examples/modal_step_profile`, 300 steps in contact): about 296,000 instructions per
+  step — the two 14 × 14 cluster blocks in faer ≈ 39k, the triangular rank products ≈ 50k,
+  the two symmetry mirrors ≈ 40k, P Hᵀ ≈ 13k, the block sweeps ≈ 20k, the process model
+  ≈ 23k. The ≈ 1 µs floor needs these fused into one or two sweeps of P. The modal filter
+  is opt-in (`coordinates = "modal"`), not the default: it agrees with the physical filter
+  to 9e-8 relative in the state along the paper run into contact (test
+  `ekf/tests/modal_equivalence.rs`, asserted 1e-6), not to 1e-12, because the per-block
+  exponentials differ from the physical one by 4.4e-12 and the filter (R = 1e-12 m²)
+  amplifies that; and the harness's estimator blocks still run `structured-faer`.
+- Truth ≥ 50× numpy and ≥ 20 run-ups/s. `Modal` is 1.1–1.5× `Blocked`: callgrind gives
+  4,038 instructions per sub-step for Modal, 4,704 for Blocked (5,047 at the start of this
+  work; carrying Ω, Ω̇, φ and the unbalance from one sub-step to the next, bit-identical).
+  What is left: the small-block kernels and the input columns, `sin_cos` (≈ 11 %), `expm1`
+  (≈ 5 %), `atan2` (≈ 5 %). Modal is opt-in: as the default, the FMU's recorded fuzz corpus
+  (forged states in the Blocked layout, which a Modal integrator refuses) no longer
+  reaches `fmi2Discard`, so the corpus has to be regenerated first.
+- The paper scenario through the FMU: callgrind of `rotorsim run --quiet --no-plots
+  paper-forward` — the estimators' steps 80.3 %, the FMU's `fmi2DoStep` 10.3 %, `Plan::new`
+  8.8 % (7.6 % packing the FMU, now at deflate level 1: 0.15 s instead of 1.0 s, the
+  archive 7.6 MB instead of 5.4 MB), everything else 0.7 %. So it follows the EKF and the
+  truth figures above.
+- Mesh sweep: the modal back end's dense cluster block (above) keeps it from 10× at 128
+  elements; deflating the nearly scalar cluster (−1/α I plus a small coupling) is not done.
+- Sparse solves: the band LU wins through its layout, not through fewer flops
+  (`docs/sparse-study.md`: faer 0.24's sparse solve updates right-hand sides with scalar
+  indexed operations, 0.19 flops per instruction); a band Cholesky of the Schur complement
+  (about a third of the flops) is not done.
+- The machine is shared: read the ratios of one run, not the absolute times."""
+PROFILE_NOTES = """This session's profile pass, besides the truth sub-step above:
+
+- FMU (`fmi_overhead`): `fmi2GetReal`/`fmi2SetReal` built a full variable description
+  (three strings) for every value reference on every call; they now check a per-process
+  table of plain data, allocate nothing per call, and `fmi2DoStep` stages its outputs in a
+  reused store and checks the finiteness of the 15 Real outputs only.
+- Harness: every FMU load scanned the 20 MB shared library byte by byte for
+  `Py_Initialize` (now `memchr::memmem`); `get_boolean` allocated a Vec per step.
+- EKF (all back ends): the gain column-wise with the same operations per row, vectorised
+  finiteness checks and mirror (bit-identical results).
+- Sparse band solve: strided loads and per-row copies (40 % of its profile), then an
+  un-inlined closure running SSE code; fixed by contiguous panels and a `WithSimd` kernel."""
 
 
 def main():
@@ -332,16 +391,19 @@ def main():
     w("")
     w("`valgrind --tool=callgrind target/release/examples/truth_profile <method> 0.8` (80,000")
     w("sub-steps of the paper run-up, 3,000 of them in contact; valgrind reports no AVX-512,")
-    w("so the fused kernel runs its AVX2 version here). Instructions executed:")
+    w("so the fused kernel runs its AVX2 version here). Instructions executed, set-up included")
+    w("(for Modal the block diagonalisation; the difference of a 0.4 s and a 0.8 s run gives")
+    w("4,038 per sub-step for Modal and 4,704 for Blocked, 5,047 for Blocked before this")
+    w("session's carry-over of Ω, Ω̇, φ and the unbalance between sub-steps):")
     w("")
     w("| linear step | instructions | per sub-step | before / this |")
     w("|---|---:|---:|---:|")
     before = callgrind_total(out / "callgrind.blocked-gemv.top.txt")
     cg_labels = (
         ("full", "full 72×72 gemv (naive)"),
-        ("blocked-gemv", "two planes, gemv chain (session 2 before)"),
-        ("blocked", "two planes, fused kernel (session 2 after)"),
-        ("modal", "block-diagonal modal form (this session)"),
+        ("blocked-gemv", "two planes, gemv chain (the reference)"),
+        ("blocked", "two planes, fused kernel (default)"),
+        ("modal", "block-diagonal modal form"),
     )
     for m, label in cg_labels:
         tot = callgrind_total(out / f"callgrind.{m}.top.txt")
@@ -367,6 +429,8 @@ def main():
     w("the kernel is now a `WithSimd` type whose body is inlined into the AVX function. What")
     w("is left after the kernel: `exp`/`expm1` of the speed profile, `sin_cos` of the")
     w("unbalance, `atan2` of the whirl angle, each once or twice per sub-step.")
+    w("")
+    w(PROFILE_NOTES)
     w("")
     w("## What is left")
     w("")
