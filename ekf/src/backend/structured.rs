@@ -30,8 +30,9 @@
 //! flops instead of `3 n³` (half for two equal planes). The partition is
 //! found once per base (union–find on its non-zero pattern, O(n²)) and
 //! cached; the base of a `BasePlusColumns` Jacobian is constant by contract.
-//! A modal (real Schur) `F₀`, which would make the predict `O(n² (r + m))`,
-//! is not implemented.
+//! In modal (block-diagonal) coordinates the predict needs no `n × n`
+//! product at all: that is [`super::ModalBackend`] on a
+//! [`Jacobian::BlockLowRank`].
 
 use std::marker::PhantomData;
 
