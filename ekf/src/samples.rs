@@ -267,32 +267,13 @@ pub fn simulate(problem: &RandomProblem, steps: usize, seed: u64) -> (Vec<DVecto
 /// The paper's rotor (`rotor_model::presets::paper()`) with each of its 8
 /// elements cut into `refine` equal pieces: `8 · refine` elements, bearings
 /// at the end nodes, unbalance and contact at the middle node `4 refine + 1`
-/// (one-based), as in `rotor-model/benches/truth.rs`.
+/// (one-based): `rotor_model::presets::paper_refined`.
 ///
 /// # Panics
 /// If `refine == 0`.
 pub fn refined_paper_config(refine: usize) -> RotorConfig {
     assert!(refine >= 1, "refine must be at least 1");
-    let mut cfg = presets::paper();
-    cfg.elements = cfg
-        .elements
-        .iter()
-        .flat_map(|e| {
-            let mut f = e.clone();
-            f.length /= refine as f64;
-            std::iter::repeat_n(f, refine)
-        })
-        .collect();
-    let mid = 4 * refine + 1;
-    cfg.bearings[0].node = 1;
-    cfg.bearings[1].node = 8 * refine + 1;
-    for u in &mut cfg.unbalance {
-        u.node = mid;
-    }
-    for c in &mut cfg.contacts {
-        c.node = mid;
-    }
-    cfg
+    presets::paper_refined(refine)
 }
 
 /// How an [`ImplicitRotorProcess`] declares its Jacobian; both give the

@@ -92,21 +92,7 @@ fn runups_two_threads(c: &mut Criterion) {
 
 /// The paper rotor refined: the same shaft cut into 8·r elements.
 fn refined_paper(refine: usize) -> Rotor {
-    let mut cfg = presets::paper();
-    cfg.elements = cfg
-        .elements
-        .iter()
-        .flat_map(|e| {
-            let mut f = e.clone();
-            f.length /= refine as f64;
-            std::iter::repeat_n(f, refine)
-        })
-        .collect();
-    let mid = 4 * refine + 1;
-    cfg.bearings[1].node = 8 * refine + 1;
-    cfg.unbalance[0].node = mid;
-    cfg.contacts[0].node = mid;
-    Rotor::new(cfg).unwrap()
+    Rotor::new(presets::paper_refined(refine)).unwrap()
 }
 
 fn substep_vs_mesh(c: &mut Criterion) {

@@ -63,9 +63,9 @@ pub fn paper() -> RotorConfig {
 
 /// [`paper`] with every element split into `refine` equal elements
 /// (8 · `refine` elements, 8 (8 · refine + 1) states): bearings on the end
-/// nodes, unbalance and contact on the middle node. The same refinement as
-/// `ekf::samples::refined_paper_config`, for the mesh sweeps of the benches
-/// and the block-diagonalisation tests. `refine` ≥ 1 (1 gives [`paper`]).
+/// nodes, unbalance and contact on the middle node. The mesh sweeps of the
+/// benches, `ekf::samples::refined_paper_config` and the
+/// block-diagonalisation tests use it. `refine` ≥ 1 (1 gives [`paper`]).
 pub fn paper_refined(refine: usize) -> RotorConfig {
     let refine = refine.max(1);
     let mut cfg = paper();
