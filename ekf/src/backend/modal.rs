@@ -397,9 +397,6 @@ pub struct ModalBackend {
     y: DMatrix<f64>,
     ly: DMatrix<f64>,
     small: DMatrix<f64>,
-    /// Joseph update factors, `n × 2m`.
-    jl: DMatrix<f64>,
-    jr: DMatrix<f64>,
 }
 
 impl ModalBackend {
@@ -495,8 +492,6 @@ impl Backend for ModalBackend {
     fn prepare(&mut self, n: usize, m: usize) {
         self.fallback.prepare(n, m);
         self.h = DMatrix::zeros(n, n);
-        self.jl = DMatrix::zeros(n, 2 * m);
-        self.jr = DMatrix::zeros(n, 2 * m);
     }
 
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
@@ -533,47 +528,8 @@ impl Backend for ModalBackend {
         s: &DMatrix<f64>,
         out: &mut DMatrix<f64>,
     ) {
-        // The structured rank-2m form (structured.rs), which does not use H:
-        // out = P + [K | V] [V | K]ᵀ, V = K S / 2 - U, lower half, mirrored.
-        let _ = (h, r);
-        let (n, m) = k.shape();
-        if self.jl.shape() != (n, 2 * m) {
-            self.jl = DMatrix::zeros(n, 2 * m);
-            self.jr = DMatrix::zeros(n, 2 * m);
-        }
-        {
-            let (mut kl, mut vl) = self.jl.columns_range_pair_mut(0..m, m..2 * m);
-            kl.copy_from(k);
-            vl.copy_from(u);
-            vl.neg_mut();
-        }
-        {
-            // V = K S / 2 - U
-            matmul(
-                MatMut::from_column_major_slice_mut(&mut self.jl.as_mut_slice()[n * m..], n, m),
-                Accum::Add,
-                MatRef::from_column_major_slice(k.as_slice(), n, m),
-                MatRef::from_column_major_slice(s.as_slice(), m, m),
-                0.5,
-                Par::Seq,
-            );
-        }
-        self.jr.columns_mut(0, m).copy_from(&self.jl.columns(m, m));
-        self.jr.columns_mut(m, m).copy_from(k);
-        out.copy_from(p);
-        use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri};
-        tri(
-            MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, n),
-            BlockStructure::TriangularLower,
-            Accum::Add,
-            MatRef::from_column_major_slice(self.jl.as_slice(), n, 2 * m),
-            BlockStructure::Rectangular,
-            MatRef::from_column_major_slice(self.jr.as_slice(), n, 2 * m).transpose(),
-            BlockStructure::Rectangular,
-            1.0,
-            Par::Seq,
-        );
-        mirror_lower(out);
+        // The structured rank-2m form, which does not use H.
+        self.fallback.joseph_update(p, h, k, r, u, s, out);
     }
 }
 
