@@ -7,6 +7,13 @@
 //! `ekf::ContactForceEstimator` in its `paper`, `stabilised` and
 //! `constrained` configurations and `ekf::MovingHorizonEstimator` (`mhe`).
 //!
+//! Back end: `ekf::StructuredFaer` in physical coordinates (the default),
+//! `ekf::ModalBackend` when the settings say `coordinates = "modal"` (the
+//! block-diagonal transition is only exploited by the modal back end; any
+//! other back end would take it as a dense Jacobian). The back end's name
+//! is [`EkfEstimator::backend_name`], reported as `backend` in
+//! `summary.json`.
+//!
 //! Timing: the estimator's sample k is the communication point t_k = k·h.
 //! After the FMUs have stepped to t_{k+1}, the block reads its measured
 //! outputs, adds noise and calls [`Estimator::step`], which predicts from
@@ -70,6 +77,11 @@ pub enum StepOutcome {
 
 /// What the master needs from an estimator.
 pub trait Estimator {
+    /// The linear-algebra back end it runs on, for the summary (e.g.
+    /// `"structured-faer"`, `"modal"`; default `"unspecified"`).
+    fn backend_name(&self) -> String {
+        "unspecified".into()
+    }
     /// Processes the measurement `z` taken at the communication point `t`.
     fn step(&mut self, t: f64, z: &[f64]) -> Result<StepOutcome, HarnessError>;
     /// The current estimate.
@@ -82,7 +94,8 @@ pub trait Estimator {
     }
 }
 
-/// `ekf::ContactForceEstimator` (structured faer back end) or
+/// `ekf::ContactForceEstimator` (structured faer back end in physical
+/// coordinates, modal back end in modal ones) or
 /// `ekf::MovingHorizonEstimator` as an [`Estimator`].
 pub struct EkfEstimator {
     inner: Inner,
@@ -90,6 +103,7 @@ pub struct EkfEstimator {
 
 enum Inner {
     Ekf(Box<ekf::ContactForceEstimator>),
+    Modal(Box<ekf::ContactForceEstimator<ekf::ModalBackend>>),
     Mhe(Box<ekf::MovingHorizonEstimator>),
 }
 
@@ -213,13 +227,20 @@ impl EkfEstimator {
         settings: ekf::EstimatorSettings,
         mhe: Option<ekf::MheSettings>,
     ) -> Result<Self, HarnessError> {
-        let inner = match mhe {
-            None => Inner::Ekf(Box::new(ekf::ContactForceEstimator::new(
+        let inner = match (mhe, settings.coordinates) {
+            (None, ekf::Coordinates::Physical) => Inner::Ekf(Box::new(ekf::ContactForceEstimator::new(
                 rotor,
                 settings,
                 ekf::StructuredFaer::default(),
             )?)),
-            Some(m) => Inner::Mhe(Box::new(ekf::MovingHorizonEstimator::new(rotor, settings, m)?)),
+            (None, ekf::Coordinates::Modal) => Inner::Modal(Box::new(ekf::ContactForceEstimator::new(
+                rotor,
+                settings,
+                ekf::ModalBackend::default(),
+            )?)),
+            // The moving-horizon estimator refuses modal coordinates itself,
+            // with an error naming the field.
+            (Some(m), _) => Inner::Mhe(Box::new(ekf::MovingHorizonEstimator::new(rotor, settings, m)?)),
         };
         Ok(Self { inner })
     }
@@ -228,6 +249,7 @@ impl EkfEstimator {
     pub fn channels(&self) -> &[String] {
         match &self.inner {
             Inner::Ekf(e) => e.channels(),
+            Inner::Modal(e) => e.channels(),
             Inner::Mhe(e) => e.channels(),
         }
     }
@@ -235,7 +257,7 @@ impl EkfEstimator {
     /// The moving-horizon estimator's counters (kind `mhe` only).
     pub fn mhe_stats(&self) -> Option<ekf::MheStats> {
         match &self.inner {
-            Inner::Ekf(_) => None,
+            Inner::Ekf(_) | Inner::Modal(_) => None,
             Inner::Mhe(e) => Some(e.stats()),
         }
     }
@@ -251,9 +273,18 @@ fn outcome(status: ekf::StepStatus) -> StepOutcome {
 }
 
 impl Estimator for EkfEstimator {
+    fn backend_name(&self) -> String {
+        match &self.inner {
+            Inner::Ekf(e) => e.filter().backend_name(),
+            Inner::Modal(e) => e.filter().backend_name(),
+            Inner::Mhe(e) => format!("mhe (clarabel) on {}", e.ekf().filter().backend_name()),
+        }
+    }
+
     fn step(&mut self, _t: f64, z: &[f64]) -> Result<StepOutcome, HarnessError> {
         let status = match &mut self.inner {
             Inner::Ekf(e) => e.step(z)?,
+            Inner::Modal(e) => e.step(z)?,
             Inner::Mhe(e) => e.step(z)?,
         };
         Ok(outcome(status))
@@ -266,6 +297,7 @@ impl Estimator for EkfEstimator {
     fn estimate(&self) -> Estimate {
         let c = match &self.inner {
             Inner::Ekf(e) => e.contact_estimates()[0],
+            Inner::Modal(e) => e.contact_estimates()[0],
             Inner::Mhe(e) => e.contact_estimates()[0],
         };
         Estimate {

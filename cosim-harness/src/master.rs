@@ -66,8 +66,12 @@ pub enum Outcome {
 /// Per-estimator figures of `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EstimatorSummary {
-    /// "paper" or "stabilised".
+    /// "paper", "stabilised", "constrained" or "mhe".
     pub kind: String,
+    /// The filter's linear-algebra back end: "structured-faer" in physical
+    /// coordinates, "modal" with `coordinates = "modal"`
+    /// (`ekf::Backend::name`); kind `mhe` names its arrival filter's.
+    pub backend: String,
     /// Whether it diverged.
     pub diverged: bool,
     /// Time of the first diverged step, s.
@@ -486,6 +490,7 @@ impl Session {
                 e.name.clone(),
                 EstimatorSummary {
                     kind: e.kind.as_str().to_owned(),
+                    backend: e.estimator.backend_name(),
                     diverged: st.diverged_at.is_some(),
                     diverged_at_s: st.diverged_at,
                     divergence: st.divergence.clone(),

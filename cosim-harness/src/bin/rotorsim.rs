@@ -292,25 +292,29 @@ fn estimate(
             .try_into()
             .with_context(|| format!("settings {}", p.display()))?;
     }
-    let mut est = ekf::ContactForceEstimator::new(&rotor, s, ekf::StructuredFaer::default())?;
+    // The back end as in the harness's estimator blocks: modal for modal
+    // coordinates, structured faer otherwise.
+    let coordinates = s.coordinates;
     let text = std::fs::read_to_string(measurements).with_context(|| format!("reading {}", measurements.display()))?;
-    let records = ekf::parse_measurements(&text, est.channels()).map_err(|e| match e {
-        ekf::EkfError::Csv { line, reason } => cosim_harness::HarnessError::BadCsv {
-            path: measurements.to_owned(),
-            line,
-            reason,
-        },
-        other => other.into(),
-    })?;
-    let started = std::time::Instant::now();
-    let rows = est.run_offline(&records)?;
-    let wall = started.elapsed().as_secs_f64();
+    let (rows, wall, backend) = match coordinates {
+        ekf::Coordinates::Physical => offline(
+            ekf::ContactForceEstimator::new(&rotor, s, ekf::StructuredFaer::default())?,
+            &text,
+            measurements,
+        )?,
+        ekf::Coordinates::Modal => offline(
+            ekf::ContactForceEstimator::new(&rotor, s, ekf::ModalBackend::default())?,
+            &text,
+            measurements,
+        )?,
+    };
     let diverged = rows.iter().find(|r| matches!(r.status, ekf::StepStatus::Diverged(_)));
     let mut dir = cosim_harness::output::OutputDir::create(out)?;
     dir.write("estimates.csv", ekf::estimates_to_csv(&rows).as_bytes())?;
     let summary = serde_json::json!({
         "measurements": measurements.display().to_string(),
         "kind": match kind { Kind::Paper => "paper", Kind::Stabilised => "stabilised" },
+        "backend": backend,
         "samples": rows.len(),
         "wall_time_s": wall,
         "diverged": diverged.is_some(),
@@ -333,6 +337,25 @@ fn estimate(
         out.join("estimates.csv").display()
     );
     Ok(())
+}
+
+/// Runs `est` over the measurement CSV `text`: (rows, wall time s, back end).
+fn offline<B: ekf::Backend>(
+    mut est: ekf::ContactForceEstimator<B>,
+    text: &str,
+    measurements: &Path,
+) -> anyhow::Result<(Vec<ekf::EstimateRecord>, f64, String)> {
+    let records = ekf::parse_measurements(text, est.channels()).map_err(|e| match e {
+        ekf::EkfError::Csv { line, reason } => cosim_harness::HarnessError::BadCsv {
+            path: measurements.to_owned(),
+            line,
+            reason,
+        },
+        other => other.into(),
+    })?;
+    let started = std::time::Instant::now();
+    let rows = est.run_offline(&records)?;
+    Ok((rows, started.elapsed().as_secs_f64(), est.filter().backend_name()))
 }
 
 fn info(path: &Path) -> anyhow::Result<()> {
