@@ -3,7 +3,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::EkfError;
-use crate::backend::{Backend, Jacobian, Observation};
+use crate::backend::{Backend, Jacobian, Observation, UpdateTerms};
 use crate::model::{JacobianStructure, MeasurementModel, MeasurementStructure, ProcessModel};
 use crate::validate::{
     Definiteness, check_covariance, check_finite_matrix, check_shape, check_vector, cholesky, cholesky_solve_in_place,
@@ -203,6 +203,8 @@ pub struct Ekf<P, M, B> {
     nis: Option<f64>,
     // Workspaces.
     x_next: DVector<f64>,
+    /// `x̂⁺` of a fused step (`x_next` holds `x̂⁻` until it is committed).
+    x_post: DVector<f64>,
     p_next: DMatrix<f64>,
     jac_values: DMatrix<f64>,
     h_values: DMatrix<f64>,
@@ -382,6 +384,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             gain: DMatrix::zeros(n, m),
             nis: None,
             x_next: DVector::zeros(n),
+            x_post: DVector::zeros(n),
             p_next: DMatrix::zeros(n, n),
             jac_values: DMatrix::zeros(jac_shape.0, jac_shape.1),
             h_values: DMatrix::zeros(m, n),
@@ -407,8 +410,17 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         if let Some(d) = &self.diverged {
             return Ok(StepStatus::Diverged(d.clone()));
         }
-        let n = self.x.len();
         self.nis = None;
+        if let Some(status) = self.linearise()? {
+            return Ok(status);
+        }
+        Ok(self.finish_predict())
+    }
+
+    /// First half of [`Ekf::predict`]: `x_next ← f_k(x̂)` and the
+    /// Jacobian's values at `x̂`; `Some` if the filter diverged here.
+    fn linearise(&mut self) -> Result<Option<StepStatus>, EkfError> {
+        let n = self.x.len();
         self.process.propagate(self.step, &self.x, &mut self.x_next);
         check_vector_len("process model output x_next", &self.x_next, n)?;
         self.jac_values.fill(0.0);
@@ -423,46 +435,194 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         }
         if let Some((index, value)) = first_non_finite_vec(&self.x_next) {
             let step = self.step;
-            return Ok(self.diverge(Divergence::NonFiniteState {
+            return Ok(Some(self.diverge(Divergence::NonFiniteState {
                 step,
                 stage: Stage::Predict,
                 index,
                 value,
-            }));
+            })));
         }
-        let f = match &self.jacobian_structure {
-            JacobianStructure::Dense => Jacobian::Dense(&self.jac_values),
-            JacobianStructure::BasePlusColumns { base, columns } => Jacobian::BasePlusColumns {
-                base,
-                columns,
-                values: &self.jac_values,
-            },
-            JacobianStructure::SparseImplicit { step, columns } => Jacobian::SparseImplicit {
-                step,
-                columns,
-                values: &self.jac_values,
-            },
-            JacobianStructure::BlockLowRank { base, .. } => Jacobian::BlockLowRank {
-                base,
-                values: &self.jac_values,
-            },
-        };
+        Ok(None)
+    }
+
+    /// Second half of [`Ekf::predict`], after [`Ekf::linearise`]:
+    /// `P ← F P Fᵀ + Q`, then the prediction is the estimate.
+    fn finish_predict(&mut self) -> StepStatus {
+        let f = jacobian_of(&self.jacobian_structure, &self.jac_values);
         self.backend.predict_covariance(&self.p, f, &self.q, &mut self.p_next);
         if let Some((row, col, value)) = first_non_finite_mat(&self.p_next) {
             let step = self.step;
-            return Ok(self.diverge(Divergence::NonFiniteCovariance {
+            return self.diverge(Divergence::NonFiniteCovariance {
                 step,
                 stage: Stage::Predict,
                 row,
                 col,
                 value,
-            }));
+            });
         }
         std::mem::swap(&mut self.x, &mut self.x_next);
         std::mem::swap(&mut self.p, &mut self.p_next);
         self.step += 1;
         self.stats.predictions += 1;
-        Ok(StepStatus::Predicted)
+        StepStatus::Predicted
+    }
+
+    /// The predict and update of [`Ekf::step`] as one covariance pass, for
+    /// back ends with [`Backend::prior_cross_covariance`]: after
+    /// [`Ekf::linearise`], `U = P⁻ Hᵀ` comes from the old `P`, then `S`,
+    /// the NIS and the gate, then `P⁺` (or `P⁻` if gated) in one
+    /// [`Backend::fused_covariance`], with one finiteness check.
+    ///
+    /// Returns `None`, with the filter as after [`Ekf::linearise`] (`x̂`,
+    /// `P`, the counters and the gate untouched), whenever the result could
+    /// differ from [`Ekf::finish_predict`] followed by [`Ekf::update`]
+    /// other than by rounding: a non-finite measurement, a model that
+    /// resized its outputs, `S` not positive definite, a non-finite NIS,
+    /// `x̂⁺` or `P`, or a back end without a fused path. The caller then
+    /// takes that separate path, which reports these cases as it always has.
+    fn fused_step(&mut self, z: &[f64]) -> Option<StepStatus> {
+        let (n, m) = (self.x.len(), self.innovation.len());
+        if z.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        // x_next is x̂⁻
+        self.measurement.predict(&self.x_next, &mut self.z_pred);
+        if self.z_pred.len() != m {
+            return None;
+        }
+        let h = match &self.measurement_structure {
+            MeasurementStructure::Selection(indices) => Observation::Selection(indices),
+            MeasurementStructure::Dense => {
+                self.h_values.fill(0.0);
+                self.measurement.jacobian(&self.x_next, &mut self.h_values);
+                if self.h_values.shape() != (m, n) {
+                    return None;
+                }
+                Observation::Dense(&self.h_values)
+            }
+        };
+        let f = jacobian_of(&self.jacobian_structure, &self.jac_values);
+        if !self.backend.prior_cross_covariance(&self.p, f, &self.q, h, &mut self.u) {
+            return None;
+        }
+        for (i, zi) in z.iter().enumerate() {
+            self.innovation[i] = zi - self.z_pred[i];
+        }
+        innovation_covariance(h, &self.u, &self.r, &mut self.s);
+        if cholesky(&self.s, &mut self.chol).is_err() {
+            return None;
+        }
+        let nis = self.nis_of_innovation();
+        if !nis.is_finite() {
+            return None;
+        }
+        let saved = self.gate_state();
+        let accepted = self.gate(nis);
+        let h = observation_of(&self.measurement_structure, &self.h_values);
+        let f = jacobian_of(&self.jacobian_structure, &self.jac_values);
+        let Some(reopened) = accepted else {
+            // gated: the prediction is the estimate
+            self.backend
+                .fused_covariance(&self.p, f, &self.q, h, None, &mut self.p_next);
+            if first_non_finite_mat(&self.p_next).is_some() {
+                self.restore_gate_state(saved);
+                return None;
+            }
+            std::mem::swap(&mut self.x, &mut self.x_next);
+            std::mem::swap(&mut self.p, &mut self.p_next);
+            self.step += 1;
+            self.stats.predictions += 1;
+            return Some(StepStatus::Gated { nis });
+        };
+        gain_from_cholesky(&self.u, &self.chol, &mut self.gain);
+        self.x_post.copy_from(&self.x_next);
+        self.x_post.gemv(1.0, &self.gain, &self.innovation, 1.0);
+        if first_non_finite_vec(&self.x_post).is_some() {
+            self.restore_gate_state(saved);
+            return None;
+        }
+        let terms = UpdateTerms {
+            gain: &self.gain,
+            r: &self.r,
+            u: &self.u,
+            s: &self.s,
+        };
+        self.backend
+            .fused_covariance(&self.p, f, &self.q, h, Some(terms), &mut self.p_next);
+        if first_non_finite_mat(&self.p_next).is_some() {
+            self.restore_gate_state(saved);
+            return None;
+        }
+        std::mem::swap(&mut self.x, &mut self.x_post);
+        std::mem::swap(&mut self.p, &mut self.p_next);
+        self.step += 1;
+        self.stats.predictions += 1;
+        Some(self.finish_update(nis, reopened))
+    }
+
+    /// `νᵀ S⁻¹ ν` with the Cholesky factor of `S` in `chol`.
+    fn nis_of_innovation(&mut self) -> f64 {
+        self.solve_buf.copy_from_slice(self.innovation.as_slice());
+        cholesky_solve_in_place(&self.chol, &mut self.solve_buf);
+        self.innovation.iter().zip(&self.solve_buf).map(|(a, b)| a * b).sum()
+    }
+
+    /// The outlier gate's decision for `nis` (see [`Ekf::set_nis_gate`]):
+    /// `None` if the measurement is rejected (counted), otherwise whether
+    /// the gate opened for it.
+    fn gate(&mut self, nis: f64) -> Option<bool> {
+        // `!(nis <= g)` also rejects a NIS that overflowed to inf.
+        let mut reopened = false;
+        if let Some(g) = self.nis_gate {
+            if !self.gate_open && self.rejected_run >= self.gate_max_run {
+                self.gate_open = true;
+                self.consistent_run = 0;
+                reopened = true;
+            }
+            if nis <= g {
+                self.consistent_run += 1;
+                if self.gate_open && self.consistent_run >= GATE_REARM {
+                    self.gate_open = false;
+                }
+            } else {
+                self.consistent_run = 0;
+                if !self.gate_open {
+                    self.gated += 1;
+                    self.rejected_run += 1;
+                    return None;
+                }
+            }
+        }
+        Some(reopened)
+    }
+
+    fn gate_state(&self) -> (u64, bool, u64, u64) {
+        (self.rejected_run, self.gate_open, self.consistent_run, self.gated)
+    }
+
+    fn restore_gate_state(&mut self, (rejected_run, gate_open, consistent_run, gated): (u64, bool, u64, u64)) {
+        self.rejected_run = rejected_run;
+        self.gate_open = gate_open;
+        self.consistent_run = consistent_run;
+        self.gated = gated;
+    }
+
+    /// The end of a completed update (the new `x̂`, `P` are in place):
+    /// bounds, counters.
+    fn finish_update(&mut self, nis: f64, reopened: bool) -> StepStatus {
+        for b in &self.bounds {
+            let v = self.x[b.index];
+            let c = v.clamp(b.lower, b.upper);
+            if c != v {
+                self.x[b.index] = c;
+                self.stats.clamped_entries += 1;
+            }
+        }
+        self.stats.updates += 1;
+        self.rejected_run = 0;
+        self.gate_reopened += u64::from(reopened);
+        self.nis = Some(nis);
+        StepStatus::Updated { nis }
     }
 
     /// Measurement update (eqs. 39–41, Joseph form) with measurement `z`
@@ -515,50 +675,17 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         }
         // U = P Hᵀ, S = H U + R (eq. 40's bracket).
         self.backend.cross_covariance(&self.p, h, &mut self.u);
-        match h {
-            Observation::Selection(indices) => {
-                for (a, &ia) in indices.iter().enumerate() {
-                    for b in 0..m {
-                        self.s[(a, b)] = self.u[(ia, b)] + self.r[(a, b)];
-                    }
-                }
-            }
-            Observation::Dense(hm) => {
-                self.s.copy_from(&self.r);
-                self.s.gemm(1.0, hm, &self.u, 1.0);
-            }
-        }
-        symmetrise_in_place(&mut self.s);
+        innovation_covariance(h, &self.u, &self.r, &mut self.s);
         if let Err((pivot, value)) = cholesky(&self.s, &mut self.chol) {
             let step = self.step;
             return Ok(self.diverge(Divergence::InnovationCovarianceNotPositiveDefinite { step, pivot, value }));
         }
-        // NIS = νᵀ S⁻¹ ν.
-        self.solve_buf.copy_from_slice(self.innovation.as_slice());
-        cholesky_solve_in_place(&self.chol, &mut self.solve_buf);
-        let nis: f64 = self.innovation.iter().zip(&self.solve_buf).map(|(a, b)| a * b).sum();
-        // The gate: `!(nis <= g)` also rejects a NIS that overflowed to inf.
-        let mut reopened = false;
-        if let Some(g) = self.nis_gate {
-            if !self.gate_open && self.rejected_run >= self.gate_max_run {
-                self.gate_open = true;
-                self.consistent_run = 0;
-                reopened = true;
-            }
-            if nis <= g {
-                self.consistent_run += 1;
-                if self.gate_open && self.consistent_run >= GATE_REARM {
-                    self.gate_open = false;
-                }
-            } else {
-                self.consistent_run = 0;
-                if !self.gate_open {
-                    self.gated += 1;
-                    self.rejected_run += 1;
-                    return Ok(StepStatus::Gated { nis });
-                }
-            }
-        }
+        // NIS = νᵀ S⁻¹ ν, then the gate.
+        let nis = self.nis_of_innovation();
+        let Some(reopened) = self.gate(nis) else {
+            return Ok(StepStatus::Gated { nis });
+        };
+        let h = observation_of(&self.measurement_structure, &self.h_values);
         // K = U S⁻¹ (eq. 40): for each row, forward then backward
         // substitution with the Cholesky factor L (S = L Lᵀ), the same
         // operations in the same order as `cholesky_solve_in_place` on that
@@ -590,19 +717,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         }
         std::mem::swap(&mut self.x, &mut self.x_next);
         std::mem::swap(&mut self.p, &mut self.p_next);
-        for b in &self.bounds {
-            let v = self.x[b.index];
-            let c = v.clamp(b.lower, b.upper);
-            if c != v {
-                self.x[b.index] = c;
-                self.stats.clamped_entries += 1;
-            }
-        }
-        self.stats.updates += 1;
-        self.rejected_run = 0;
-        self.gate_reopened += u64::from(reopened);
-        self.nis = Some(nis);
-        Ok(StepStatus::Updated { nis })
+        Ok(self.finish_update(nis, reopened))
     }
 
     /// Bounds on state entries, enforced after every completed update by
@@ -717,7 +832,17 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 got: (z.len(), 1),
             });
         }
-        match self.predict()? {
+        if let Some(d) = &self.diverged {
+            return Ok(StepStatus::Diverged(d.clone()));
+        }
+        self.nis = None;
+        if let Some(status) = self.linearise()? {
+            return Ok(status);
+        }
+        if let Some(status) = self.fused_step(z) {
+            return Ok(status);
+        }
+        match self.finish_predict() {
             StepStatus::Predicted => self.update(z),
             other => Ok(other),
         }
@@ -789,6 +914,44 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
     pub fn measurement(&self) -> &M {
         &self.measurement
     }
+}
+
+/// The measurement Jacobian as the back end sees it (`h_values` filled for
+/// a dense one).
+fn observation_of<'a>(structure: &'a MeasurementStructure, h_values: &'a DMatrix<f64>) -> Observation<'a> {
+    match structure {
+        MeasurementStructure::Selection(indices) => Observation::Selection(indices),
+        MeasurementStructure::Dense => Observation::Dense(h_values),
+    }
+}
+
+/// The Jacobian of this step as the back end sees it.
+fn jacobian_of<'a>(structure: &'a JacobianStructure, values: &'a DMatrix<f64>) -> Jacobian<'a> {
+    match structure {
+        JacobianStructure::Dense => Jacobian::Dense(values),
+        JacobianStructure::BasePlusColumns { base, columns } => Jacobian::BasePlusColumns { base, columns, values },
+        JacobianStructure::SparseImplicit { step, columns } => Jacobian::SparseImplicit { step, columns, values },
+        JacobianStructure::BlockLowRank { base, .. } => Jacobian::BlockLowRank { base, values },
+    }
+}
+
+/// `s ← H U + R` (eq. 40's bracket), exactly symmetric.
+fn innovation_covariance(h: Observation<'_>, u: &DMatrix<f64>, r: &DMatrix<f64>, s: &mut DMatrix<f64>) {
+    let m = r.nrows();
+    match h {
+        Observation::Selection(indices) => {
+            for (a, &ia) in indices.iter().enumerate() {
+                for b in 0..m {
+                    s[(a, b)] = u[(ia, b)] + r[(a, b)];
+                }
+            }
+        }
+        Observation::Dense(hm) => {
+            s.copy_from(r);
+            s.gemm(1.0, hm, u, 1.0);
+        }
+    }
+    symmetrise_in_place(s);
 }
 
 fn check_vector_len(what: &'static str, v: &DVector<f64>, n: usize) -> Result<(), EkfError> {

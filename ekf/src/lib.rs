@@ -20,7 +20,7 @@ mod validate;
 
 pub use backend::{
     Backend, BlockDiagonalMatrix, DenseBackend, ImplicitStep, Jacobian, LuKind, ModalBackend, Observation,
-    SparseBackend, StructuredBackend,
+    SparseBackend, StructuredBackend, UpdateTerms,
 };
 pub use constrained::{CovarianceCorrection, ParameterProjection, ProjectionOutcome, ProjectionStats};
 pub use error::EkfError;

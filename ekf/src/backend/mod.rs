@@ -138,6 +138,64 @@ pub trait Backend: std::fmt::Debug {
         s: &DMatrix<f64>,
         out: &mut DMatrix<f64>,
     );
+
+    /// Fused step, first half: `u ← P⁻ Hᵀ` for `P⁻ = F P Fᵀ + Q`, from the
+    /// old `P` and without forming `P⁻`, so that the filter can compute
+    /// `S`, the NIS and the gate's decision before any `n × n` work.
+    /// Returns `false` (leaving `u` unspecified) if the back end has no
+    /// fused path for this `f` and `h`: the filter then calls
+    /// [`Backend::predict_covariance`], [`Backend::cross_covariance`] and
+    /// [`Backend::joseph_update`] one after the other (the default).
+    fn prior_cross_covariance(
+        &mut self,
+        p: &DMatrix<f64>,
+        f: Jacobian<'_>,
+        q: &DMatrix<f64>,
+        h: Observation<'_>,
+        u: &mut DMatrix<f64>,
+    ) -> bool {
+        let _ = (p, f, q, h, u);
+        false
+    }
+
+    /// Fused step, second half, called only after
+    /// [`Backend::prior_cross_covariance`] returned `true` for the same
+    /// `p`, `f`, `q` and `h`: `out ← P⁻` if `update` is `None` (the gate
+    /// rejected the measurement), otherwise the Joseph form (eq. 41) of the
+    /// update of `P⁻` with the given terms (`u = P⁻ Hᵀ` from the first
+    /// half). Same output contract as the other operations.
+    ///
+    /// The default forms `P⁻` with [`Backend::predict_covariance`] and
+    /// updates a copy of it with [`Backend::joseph_update`].
+    fn fused_covariance(
+        &mut self,
+        p: &DMatrix<f64>,
+        f: Jacobian<'_>,
+        q: &DMatrix<f64>,
+        h: Observation<'_>,
+        update: Option<UpdateTerms<'_>>,
+        out: &mut DMatrix<f64>,
+    ) {
+        self.predict_covariance(p, f, q, out);
+        if let Some(t) = update {
+            let prior = out.clone();
+            self.joseph_update(&prior, h, t.gain, t.r, t.u, t.s, out);
+        }
+    }
+}
+
+/// The terms of a measurement update passed to
+/// [`Backend::fused_covariance`].
+#[derive(Debug, Clone, Copy)]
+pub struct UpdateTerms<'a> {
+    /// The gain `K` (`n × m`).
+    pub gain: &'a DMatrix<f64>,
+    /// The measurement noise `R` (`m × m`).
+    pub r: &'a DMatrix<f64>,
+    /// `U = P⁻ Hᵀ` (`n × m`).
+    pub u: &'a DMatrix<f64>,
+    /// `S = H P⁻ Hᵀ + R` (`m × m`).
+    pub s: &'a DMatrix<f64>,
 }
 
 /// Copies the strict lower triangle onto the upper one.

@@ -38,7 +38,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DVector};
 
-use super::{Backend, Jacobian, Observation, mirror_lower};
+use super::{Backend, Jacobian, Observation, UpdateTerms, mirror_lower};
 use crate::EkfError;
 use crate::StructuredFaer;
 
@@ -255,27 +255,6 @@ impl BlockDiagonalMatrix {
             matmul(dv, Accum::Replace, bv, sv, 1.0, Par::Seq);
         }
     }
-
-    /// `dst ← src Λᵀ` for an `n × n` `src`: `O(n² b̄)`.
-    fn apply_right_transpose(&self, src: &[f64], dst: &mut [f64]) {
-        let n = self.n;
-        pulp::Arch::new().dispatch(TriRightT {
-            diag: &self.diag,
-            sub: &self.sub,
-            sup: &self.sup,
-            blocks: &self.blocks,
-            src,
-            dst,
-            n,
-        });
-        for (s, b) in self.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
-            let l = b.nrows();
-            let bv = MatRef::from_column_major_slice(b.as_slice(), l, l);
-            let sv = MatRef::from_column_major_slice(src, n, n).submatrix(0, *s, n, l);
-            let dv = MatMut::from_column_major_slice_mut(dst, n, n).submatrix_mut(0, *s, n, l);
-            matmul(dv, Accum::Replace, sv, bv.transpose(), 1.0, Par::Seq);
-        }
-    }
 }
 
 /// `dst[:, c] ← T src[:, c]` with `T` the tridiagonal part, for `k`
@@ -328,19 +307,109 @@ impl pulp::WithSimd for TriLeft<'_> {
     }
 }
 
-/// `dst[:, c] ← Σ_k Λ[c, k] src[:, k]` over the small blocks (columns of
-/// big blocks are left for the caller).
-struct TriRightT<'a> {
+/// `out[i, j] ← Σ_k Λ[i, k] W[k, j] + Q[i, j] + Σ_c A[i, c] B[j, c]` for
+/// `i ≥ j` (the lower half, one column at a time), with `Λ` the
+/// tridiagonal part (rows of larger blocks get only the `Q` and `A Bᵀ`
+/// terms; the caller adds their `Λ W` rows). `A`, `B` are `n × k`; `W` is
+/// stored with a zero row above and below each column (leading dimension
+/// `n + 2`), so every row reads its neighbours without a special case.
+///
+/// Each entry is one chain of fused multiply–adds,
+/// `fma(u, W[i+1], fma(l, W[i-1], fma(d, W[i], Q)))` then `fma(A[i, c], B[j, c], ·)`
+/// for `c = 0, 1, …`, accumulated in registers for 16 rows at a time and
+/// stored once.
+struct LowerSweep<'a> {
+    inputs: SweepInputs<'a>,
+    out: &'a mut [f64],
+}
+
+/// The read-only operands of [`LowerSweep`].
+struct SweepInputs<'a> {
+    diag: &'a [f64],
+    sub: &'a [f64],
+    sup: &'a [f64],
+    w: &'a [f64],
+    q: &'a [f64],
+    a: &'a [f64],
+    b: &'a [f64],
+    k: usize,
+    n: usize,
+}
+
+impl pulp::WithSimd for LowerSweep<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self { inputs, out } = self;
+        let n = inputs.n;
+        for j in 0..n {
+            let col = &mut out[j * n..(j + 1) * n];
+            let mut i = j;
+            while i < n {
+                let left = n - i;
+                if left >= 16 {
+                    sweep_rows::<16>(&inputs, j, i, col);
+                    i += 16;
+                } else if left >= 8 {
+                    sweep_rows::<8>(&inputs, j, i, col);
+                    i += 8;
+                } else if left >= 4 {
+                    sweep_rows::<4>(&inputs, j, i, col);
+                    i += 4;
+                } else {
+                    sweep_rows::<1>(&inputs, j, i, col);
+                    i += 1;
+                }
+            }
+        }
+    }
+}
+
+/// Rows `i0 .. i0 + R` of column `j` of [`LowerSweep`] into `col`.
+#[inline(always)]
+fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, col: &mut [f64]) {
+    let n = sw.n;
+    let ld = n + 2;
+    fn arr<const R: usize>(v: &[f64], at: usize) -> &[f64; R] {
+        v[at..at + R].try_into().expect("R rows")
+    }
+    let (d, l, u) = (arr::<R>(sw.diag, i0), arr::<R>(sw.sub, i0), arr::<R>(sw.sup, i0));
+    let q = arr::<R>(sw.q, j * n + i0);
+    // padded column: W[i, j] at j * ld + 1 + i
+    let (wm, w0, wp) = (
+        arr::<R>(sw.w, j * ld + i0),
+        arr::<R>(sw.w, j * ld + i0 + 1),
+        arr::<R>(sw.w, j * ld + i0 + 2),
+    );
+    let mut acc = [0.0f64; R];
+    for t in 0..R {
+        acc[t] = u[t].mul_add(wp[t], l[t].mul_add(wm[t], d[t].mul_add(w0[t], q[t])));
+    }
+    for c in 0..sw.k {
+        let bc = sw.b[c * n + j];
+        let ac = arr::<R>(sw.a, c * n + i0);
+        for t in 0..R {
+            acc[t] = ac[t].mul_add(bc, acc[t]);
+        }
+    }
+    col[i0..i0 + R].copy_from_slice(&acc);
+}
+
+/// `W ← P Λᵀ` into the padded layout of [`LowerSweep`] (leading dimension
+/// `n + 2`, pad rows untouched): the columns of blocks of size ≤ 2 here
+/// (one or two columns of `P` each), those of larger blocks by the caller.
+struct RightTranspose<'a> {
     diag: &'a [f64],
     sub: &'a [f64],
     sup: &'a [f64],
     blocks: &'a [(usize, DMatrix<f64>)],
-    src: &'a [f64],
-    dst: &'a mut [f64],
+    p: &'a [f64],
+    w: &'a mut [f64],
     n: usize,
 }
 
-impl pulp::WithSimd for TriRightT<'_> {
+impl pulp::WithSimd for RightTranspose<'_> {
     type Output = ();
 
     #[inline(always)]
@@ -350,27 +419,29 @@ impl pulp::WithSimd for TriRightT<'_> {
             sub,
             sup,
             blocks,
-            src,
-            dst,
+            p,
+            w,
             n,
         } = self;
+        let ld = n + 2;
         for (s, b) in blocks {
             let s = *s;
             match b.nrows() {
                 1 => {
                     let a = diag[s];
-                    let x = &src[s * n..(s + 1) * n];
-                    for (o, &v) in dst[s * n..(s + 1) * n].iter_mut().zip(x) {
+                    let x = &p[s * n..(s + 1) * n];
+                    for (o, &v) in w[s * ld + 1..s * ld + 1 + n].iter_mut().zip(x) {
                         *o = a * v;
                     }
                 }
                 2 => {
-                    // dst[:, s] = Λ00 P[:, s] + Λ01 P[:, s+1]; dst[:, s+1] = Λ10 P[:, s] + Λ11 P[:, s+1]
+                    // W[:, s] = Λ00 P[:, s] + Λ01 P[:, s+1]; W[:, s+1] = Λ10 P[:, s] + Λ11 P[:, s+1]
                     let (a00, a01, a10, a11) = (diag[s], sup[s], sub[s + 1], diag[s + 1]);
-                    let x0 = &src[s * n..(s + 1) * n];
-                    let x1 = &src[(s + 1) * n..(s + 2) * n];
-                    let (o0, o1) = dst[s * n..(s + 2) * n].split_at_mut(n);
-                    for (((y0, y1), &u), &v) in o0.iter_mut().zip(o1.iter_mut()).zip(x0).zip(x1) {
+                    let x0 = &p[s * n..(s + 1) * n];
+                    let x1 = &p[(s + 1) * n..(s + 2) * n];
+                    let (o0, o1) = w[s * ld..(s + 2) * ld].split_at_mut(ld);
+                    let it = o0[1..=n].iter_mut().zip(o1[1..=n].iter_mut()).zip(x0).zip(x1);
+                    for (((y0, y1), &u), &v) in it {
                         *y0 = a00 * u + a01 * v;
                         *y1 = a10 * u + a11 * v;
                     }
@@ -386,21 +457,206 @@ impl pulp::WithSimd for TriRightT<'_> {
 #[derive(Debug, Clone, Default)]
 pub struct ModalBackend {
     fallback: StructuredFaer,
-    /// `P Λᵀ`, `n × n`.
-    h: DMatrix<f64>,
-    /// Compacted non-zero pairs of the low-rank factor: `[L | Z]` and
-    /// `[Z | L]`, `n × 2r`.
+    /// `W = P Λᵀ`, `n × n` with a zero row above and below each column
+    /// (see [`LowerSweep`]).
+    h: Vec<f64>,
+    /// The rank terms of the sweep: `A = [L | Z | K | V]`,
+    /// `B = [Z | L | V | K]` (`n × (2r + 2m)`; the first `2r` columns are
+    /// the predict's, the last `2m` the update's).
     left: DMatrix<f64>,
     right: DMatrix<f64>,
+    /// Number of active pairs `r` of the last low-rank set-up.
+    rank: usize,
     /// `R` compacted, `Y = P R`, `Λ Y`, `Rᵀ Y`.
     rr: DMatrix<f64>,
     y: DMatrix<f64>,
     ly: DMatrix<f64>,
     small: DMatrix<f64>,
+    /// Fused step: `G = Λᵀ Hᵀ` and `Q Hᵀ` (constants of the filter, kept
+    /// with the `Λ`, `Q` and `H` they were made for), `P G`, `H [L | Z]`.
+    fused: Option<FusedConstants>,
+    pg: DMatrix<f64>,
+    hlz: DMatrix<f64>,
+}
+
+/// The per-filter constants of the fused step (see
+/// [`Backend::prior_cross_covariance`]).
+#[derive(Debug, Clone)]
+struct FusedConstants {
+    /// Identity of `Λ` and `Q` (address and dimension) and the `H` they
+    /// were made for (compared entry by entry, `m n` comparisons).
+    base_key: (usize, usize),
+    q_key: (usize, usize),
+    q_diagonal: Vec<f64>,
+    h: DMatrix<f64>,
+    /// `Λᵀ Hᵀ`, `Q Hᵀ` (`n × m`).
+    g: DMatrix<f64>,
+    qh: DMatrix<f64>,
+}
+
+impl FusedConstants {
+    fn fits(&self, base: &BlockDiagonalMatrix, q: &DMatrix<f64>, h: &DMatrix<f64>) -> bool {
+        self.base_key == (base as *const BlockDiagonalMatrix as usize, base.dim())
+            && self.q_key == (q.as_ptr() as usize, q.nrows())
+            && q.diagonal().iter().eq(self.q_diagonal.iter())
+            && self.h == *h
+    }
+
+    fn new(base: &BlockDiagonalMatrix, q: &DMatrix<f64>, h: &DMatrix<f64>) -> Self {
+        let (m, n) = h.shape();
+        let mut g = DMatrix::zeros(n, m);
+        let ht = h.transpose();
+        for c in 0..m {
+            base.mul_transpose_vec(ht.column(c).as_slice(), g.column_mut(c).as_mut_slice());
+        }
+        let mut qh = DMatrix::zeros(n, m);
+        matmul(
+            MatMut::from_column_major_slice_mut(qh.as_mut_slice(), n, m),
+            Accum::Replace,
+            MatRef::from_column_major_slice(q.as_slice(), n, n),
+            MatRef::from_column_major_slice(h.as_slice(), m, n).transpose(),
+            1.0,
+            Par::Seq,
+        );
+        Self {
+            base_key: (base as *const BlockDiagonalMatrix as usize, base.dim()),
+            q_key: (q.as_ptr() as usize, q.nrows()),
+            q_diagonal: q.diagonal().iter().copied().collect(),
+            h: h.clone(),
+            g,
+            qh,
+        }
+    }
 }
 
 impl ModalBackend {
-    /// `out ← lower(Λ P Λᵀ + L Zᵀ + Z Lᵀ + Q)`, mirrored.
+    /// The predict's low-rank set-up: the active pairs of `values` into
+    /// `left[:, ..r] = L`, `rr = R`, then `Y = P R` and
+    /// `Z = Λ Y + L (Rᵀ Y) / 2` into `left[:, r..2r]`, and
+    /// `right[:, ..2r] = [Z | L]`; `r` is kept in `self.rank`, and `extra`
+    /// more columns are left for the update's terms.
+    fn low_rank_terms(&mut self, p: &DMatrix<f64>, base: &BlockDiagonalMatrix, values: &DMatrix<f64>, extra: usize) {
+        let n = p.nrows();
+        let r_all = values.ncols() / 2;
+        // Non-zero pairs only (a model declares its largest rank and fills
+        // zeros for the terms that are absent in a step).
+        let active =
+            |c: usize| values.column(c).iter().any(|v| *v != 0.0) && values.column(r_all + c).iter().any(|v| *v != 0.0);
+        let r = (0..r_all).filter(|&c| active(c)).count();
+        self.rank = r;
+        if self.left.shape() != (n, 2 * r + extra) {
+            self.left = DMatrix::zeros(n, 2 * r + extra);
+            self.right = DMatrix::zeros(n, 2 * r + extra);
+        }
+        if r == 0 {
+            return;
+        }
+        if self.rr.shape() != (n, r) {
+            self.rr = DMatrix::zeros(n, r);
+            self.y = DMatrix::zeros(n, r);
+            self.ly = DMatrix::zeros(n, r);
+            self.small = DMatrix::zeros(r, r);
+        }
+        for (a, c) in (0..r_all).filter(|&c| active(c)).enumerate() {
+            self.rr.column_mut(a).copy_from(&values.column(r_all + c));
+            self.left.column_mut(a).copy_from(&values.column(c));
+        }
+        // Y = P R, Λ Y, Rᵀ Y
+        let pv = MatRef::from_column_major_slice(p.as_slice(), n, n);
+        let rv = MatRef::from_column_major_slice(self.rr.as_slice(), n, r);
+        matmul(
+            MatMut::from_column_major_slice_mut(self.y.as_mut_slice(), n, r),
+            Accum::Replace,
+            pv,
+            rv,
+            1.0,
+            Par::Seq,
+        );
+        base.apply_left(self.y.as_slice(), self.ly.as_mut_slice(), r);
+        self.small.gemm(1.0, &self.rr.transpose(), &self.y, 0.0);
+        // Z = Λ Y + L (Rᵀ Y) / 2 into left[:, r..2r]
+        {
+            let (l, mut z) = self.left.columns_range_pair_mut(0..r, r..2 * r);
+            z.copy_from(&self.ly);
+            z.gemm(0.5, &l, &self.small, 1.0);
+        }
+        self.right.columns_mut(0, r).copy_from(&self.left.columns(r, r));
+        self.right.columns_mut(r, r).copy_from(&self.left.columns(0, r));
+    }
+
+    /// `out ← Λ P Λᵀ + Q + left[:, ..k] right[:, ..k]ᵀ`, exactly
+    /// symmetric: `W = P Λᵀ`, then one sweep over the lower half (the
+    /// tridiagonal rows of `Λ W`, `Q` and the rank-`k` terms), the rows of
+    /// the blocks larger than 2 added by one faer product each, and one
+    /// mirror.
+    fn sweep(
+        &mut self,
+        p: &DMatrix<f64>,
+        base: &BlockDiagonalMatrix,
+        q: &DMatrix<f64>,
+        k: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        let n = p.nrows();
+        assert_eq!(base.dim(), n, "base dimension");
+        let ld = n + 2;
+        if self.h.len() != ld * n {
+            // pad rows are zero and stay zero
+            self.h = vec![0.0; ld * n];
+        }
+        pulp::Arch::new().dispatch(RightTranspose {
+            diag: &base.diag,
+            sub: &base.sub,
+            sup: &base.sup,
+            blocks: &base.blocks,
+            p: p.as_slice(),
+            w: &mut self.h,
+            n,
+        });
+        // W[:, J] = P[:, J] Λ_Jᵀ for the big blocks, rows s - 1 .. n only
+        // (the lower half reads no row above the block's first minus one)
+        let pv = MatRef::from_column_major_slice(p.as_slice(), n, n);
+        for (s, b) in base.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
+            let (s, l) = (*s, b.nrows());
+            let r0 = s.saturating_sub(1);
+            let bv = MatRef::from_column_major_slice(b.as_slice(), l, l);
+            let wv = MatMut::from_column_major_slice_with_stride_mut(&mut self.h[1..], n, n, ld);
+            matmul(
+                wv.submatrix_mut(r0, s, n - r0, l),
+                Accum::Replace,
+                pv.submatrix(r0, s, n - r0, l),
+                bv.transpose(),
+                1.0,
+                Par::Seq,
+            );
+        }
+        pulp::Arch::new().dispatch(LowerSweep {
+            inputs: SweepInputs {
+                diag: &base.diag,
+                sub: &base.sub,
+                sup: &base.sup,
+                w: &self.h,
+                q: q.as_slice(),
+                a: &self.left.as_slice()[..n * k],
+                b: &self.right.as_slice()[..n * k],
+                k,
+                n,
+            },
+            out: out.as_mut_slice(),
+        });
+        // rows of the big blocks, columns 0..s+l (the lower half and the
+        // block's upper corner, which the mirror overwrites)
+        let wv = MatRef::from_column_major_slice_with_stride(&self.h[1..], n, n, ld);
+        for (s, b) in base.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
+            let l = b.nrows();
+            let bv = MatRef::from_column_major_slice(b.as_slice(), l, l);
+            let dv = MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, n).submatrix_mut(*s, 0, l, s + l);
+            matmul(dv, Accum::Add, bv, wv.submatrix(*s, 0, l, s + l), 1.0, Par::Seq);
+        }
+        mirror_lower(out);
+    }
+
+    /// `out ← Λ P Λᵀ + L Zᵀ + Z Lᵀ + Q`.
     fn predict_block_low_rank(
         &mut self,
         p: &DMatrix<f64>,
@@ -409,78 +665,9 @@ impl ModalBackend {
         q: &DMatrix<f64>,
         out: &mut DMatrix<f64>,
     ) {
-        let n = p.nrows();
-        assert_eq!(base.dim(), n, "base dimension");
-        let r_all = values.ncols() / 2;
-        // Non-zero pairs only (a model declares its largest rank and fills
-        // zeros for the terms that are absent in a step).
-        let active: Vec<usize> = (0..r_all)
-            .filter(|&c| {
-                values.column(c).iter().any(|v| *v != 0.0) && values.column(r_all + c).iter().any(|v| *v != 0.0)
-            })
-            .collect();
-        let r = active.len();
-        // H = P Λᵀ, out = Λ H (both full; Λ H is symmetric up to rounding and
-        // only its lower half is kept).
-        base.apply_right_transpose(p.as_slice(), self.h.as_mut_slice());
-        base.apply_left(self.h.as_slice(), out.as_mut_slice(), n);
-        if r > 0 {
-            if self.rr.shape() != (n, r) {
-                self.rr = DMatrix::zeros(n, r);
-                self.y = DMatrix::zeros(n, r);
-                self.ly = DMatrix::zeros(n, r);
-                self.small = DMatrix::zeros(r, r);
-                self.left = DMatrix::zeros(n, 2 * r);
-                self.right = DMatrix::zeros(n, 2 * r);
-            }
-            for (a, &c) in active.iter().enumerate() {
-                self.rr.column_mut(a).copy_from(&values.column(r_all + c));
-                self.left.column_mut(a).copy_from(&values.column(c));
-            }
-            // Y = P R, Λ Y, Rᵀ Y
-            let pv = MatRef::from_column_major_slice(p.as_slice(), n, n);
-            let rv = MatRef::from_column_major_slice(self.rr.as_slice(), n, r);
-            matmul(
-                MatMut::from_column_major_slice_mut(self.y.as_mut_slice(), n, r),
-                Accum::Replace,
-                pv,
-                rv,
-                1.0,
-                Par::Seq,
-            );
-            base.apply_left(self.y.as_slice(), self.ly.as_mut_slice(), r);
-            self.small.gemm(1.0, &self.rr.transpose(), &self.y, 0.0);
-            // Z = Λ Y + L (Rᵀ Y) / 2 into left[:, r..] and right[:, ..r]
-            {
-                let (l, mut z) = self.left.columns_range_pair_mut(0..r, r..2 * r);
-                z.copy_from(&self.ly);
-                z.gemm(0.5, &l, &self.small, 1.0);
-            }
-            self.right.columns_mut(0, r).copy_from(&self.left.columns(r, r));
-            self.right.columns_mut(r, r).copy_from(&self.left.columns(0, r));
-            use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri};
-            tri(
-                MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, n),
-                BlockStructure::TriangularLower,
-                Accum::Add,
-                MatRef::from_column_major_slice(self.left.as_slice(), n, 2 * r),
-                BlockStructure::Rectangular,
-                MatRef::from_column_major_slice(self.right.as_slice(), n, 2 * r).transpose(),
-                BlockStructure::Rectangular,
-                1.0,
-                Par::Seq,
-            );
-        }
-        for j in 0..n {
-            let (o, qc) = (
-                &mut out.as_mut_slice()[j * n..(j + 1) * n],
-                &q.as_slice()[j * n..(j + 1) * n],
-            );
-            for i in j..n {
-                o[i] += qc[i];
-            }
-        }
-        mirror_lower(out);
+        self.low_rank_terms(p, base, values, 0);
+        let k = 2 * self.rank;
+        self.sweep(p, base, q, k, out);
     }
 }
 
@@ -491,7 +678,8 @@ impl Backend for ModalBackend {
 
     fn prepare(&mut self, n: usize, m: usize) {
         self.fallback.prepare(n, m);
-        self.h = DMatrix::zeros(n, n);
+        self.h = vec![0.0; (n + 2) * n];
+        self.pg = DMatrix::zeros(n, m);
     }
 
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
@@ -531,6 +719,104 @@ impl Backend for ModalBackend {
         // The structured rank-2m form, which does not use H.
         self.fallback.joseph_update(p, h, k, r, u, s, out);
     }
+
+    /// For [`Jacobian::BlockLowRank`] and a dense `H`:
+    ///
+    /// ```text
+    /// U = P⁻ Hᵀ = Λ (P G) + L (H Z)ᵀ + Z (H L)ᵀ + Q Hᵀ,   G = Λᵀ Hᵀ
+    /// ```
+    ///
+    /// (`P⁻ = Λ P Λᵀ + L Zᵀ + Z Lᵀ + Q` as in the predict): one `n × n` by
+    /// `n × m` product `P G`, the rest `O(n m (b̄ + r))`; `G` and `Q Hᵀ`
+    /// are kept between steps.
+    fn prior_cross_covariance(
+        &mut self,
+        p: &DMatrix<f64>,
+        f: Jacobian<'_>,
+        q: &DMatrix<f64>,
+        h: Observation<'_>,
+        u: &mut DMatrix<f64>,
+    ) -> bool {
+        let (Jacobian::BlockLowRank { base, values }, Observation::Dense(hm)) = (f, h) else {
+            return false;
+        };
+        let (n, m) = (p.nrows(), hm.nrows());
+        if !self.fused.as_ref().is_some_and(|c| c.fits(base, q, hm)) {
+            self.fused = Some(FusedConstants::new(base, q, hm));
+        }
+        self.low_rank_terms(p, base, values, 2 * m);
+        let r = self.rank;
+        let consts = self.fused.as_ref().expect("set above");
+        // P G, then U = Λ (P G) + Q Hᵀ
+        matmul(
+            MatMut::from_column_major_slice_mut(self.pg.as_mut_slice(), n, m),
+            Accum::Replace,
+            MatRef::from_column_major_slice(p.as_slice(), n, n),
+            MatRef::from_column_major_slice(consts.g.as_slice(), n, m),
+            1.0,
+            Par::Seq,
+        );
+        base.apply_left(self.pg.as_slice(), u.as_mut_slice(), m);
+        *u += &consts.qh;
+        if r > 0 {
+            // H [L | Z] (m × 2r); U += [Z | L] (H [L | Z])ᵀ
+            if self.hlz.shape() != (m, 2 * r) {
+                self.hlz = DMatrix::zeros(m, 2 * r);
+            }
+            let hv = MatRef::from_column_major_slice(hm.as_slice(), m, n);
+            matmul(
+                MatMut::from_column_major_slice_mut(self.hlz.as_mut_slice(), m, 2 * r),
+                Accum::Replace,
+                hv,
+                MatRef::from_column_major_slice(&self.left.as_slice()[..n * 2 * r], n, 2 * r),
+                1.0,
+                Par::Seq,
+            );
+            matmul(
+                MatMut::from_column_major_slice_mut(u.as_mut_slice(), n, m),
+                Accum::Add,
+                MatRef::from_column_major_slice(&self.right.as_slice()[..n * 2 * r], n, 2 * r),
+                MatRef::from_column_major_slice(self.hlz.as_slice(), m, 2 * r).transpose(),
+                1.0,
+                Par::Seq,
+            );
+        }
+        true
+    }
+
+    /// One sweep: `lower(Λ P Λᵀ + Q + L Zᵀ + Z Lᵀ + K Vᵀ + V Kᵀ)` with
+    /// `V = K S / 2 - U` (the structured back end's rank-`2m` Joseph form),
+    /// then one mirror; `P⁻` is never formed.
+    #[allow(clippy::too_many_arguments)]
+    fn fused_covariance(
+        &mut self,
+        p: &DMatrix<f64>,
+        f: Jacobian<'_>,
+        q: &DMatrix<f64>,
+        _h: Observation<'_>,
+        update: Option<UpdateTerms<'_>>,
+        out: &mut DMatrix<f64>,
+    ) {
+        let Jacobian::BlockLowRank { base, .. } = f else {
+            unreachable!("fused_covariance after prior_cross_covariance returned false")
+        };
+        let r2 = 2 * self.rank;
+        let k = match update {
+            None => r2,
+            Some(UpdateTerms { gain: kg, u, s, .. }) => {
+                let m = kg.ncols();
+                // right[:, 2r..] = [V | K], left[:, 2r..] = [K | V], V = K S / 2 - U
+                let mut v = self.right.columns_mut(r2, m);
+                v.copy_from(u);
+                v.gemm(0.5, kg, s, -1.0);
+                self.right.columns_mut(r2 + m, m).copy_from(kg);
+                self.left.columns_mut(r2, m).copy_from(kg);
+                self.left.columns_mut(r2 + m, m).copy_from(&self.right.columns(r2, m));
+                r2 + 2 * m
+            }
+        };
+        self.sweep(p, base, q, k, out);
+    }
 }
 
 #[cfg(test)]
@@ -562,8 +848,6 @@ mod tests {
         let mut got = DMatrix::zeros(n, n);
         base.apply_left(x.as_slice(), got.as_mut_slice(), n);
         assert!((&got - &dense * &x).amax() <= 1e-15 * x.amax());
-        base.apply_right_transpose(x.as_slice(), got.as_mut_slice());
-        assert!((&got - &x * dense.transpose()).amax() <= 1e-15 * x.amax());
         let xv = DVector::from_fn(n, |i, _| v(i, 1, 0.2));
         let mut yv = DVector::zeros(n);
         base.mul_vec(&xv, &mut yv);
