@@ -131,80 +131,6 @@ fn group_padded<const G: usize>(m: &PaddedMatrix, c0: usize, w: &[f64], y: &mut 
     }
 }
 
-/// `y[..rows] ← M [w1; w2]` without forming [w1; w2] (the same sums in the
-/// same order as [`PaddedMatrix::mul_vec`] of the joined vector; only the
-/// rows below `rows` are stored), for callers that are already inside a
-/// `pulp` dispatch (inlined into their instruction set). The matrix must
-/// have at least one column.
-#[inline(always)]
-pub(crate) fn mul_vec2_inline(m: &PaddedMatrix, w1: &[f64], w2: &[f64], y: &mut [f64]) {
-    {
-        let chunks = m.ld / LANES;
-        let mut c0 = 0;
-        while c0 < chunks {
-            let g = (chunks - c0).min(MAX_GROUP);
-            match g {
-                1 => group::<1>(m, c0, w1, w2, y),
-                2 => group::<2>(m, c0, w1, w2, y),
-                3 => group::<3>(m, c0, w1, w2, y),
-                4 => group::<4>(m, c0, w1, w2, y),
-                5 => group::<5>(m, c0, w1, w2, y),
-                _ => group::<MAX_GROUP>(m, c0, w1, w2, y),
-            }
-            c0 += g;
-        }
-    }
-}
-
-/// Rows `8 c0 .. 8 (c0 + G)` of `M [w1; w2]`, accumulated in registers;
-/// only the rows below `m.rows` are stored.
-#[inline(always)]
-fn group<const G: usize>(m: &PaddedMatrix, c0: usize, w1: &[f64], w2: &[f64], y: &mut [f64]) {
-    let r0 = c0 * LANES;
-    let span = G * LANES;
-    let mut acc = [[0.0f64; LANES]; G];
-    let first = &m.data[r0..r0 + span];
-    let w0 = if w1.is_empty() { w2[0] } else { w1[0] };
-    for (c, a) in acc.iter_mut().enumerate() {
-        for (k, v) in a.iter_mut().enumerate() {
-            *v = first[c * LANES + k] * w0;
-        }
-    }
-    // columns 1.. of the joined vector: the rest of w1, then w2 (two plain
-    // loops: a chained iterator keeps the accumulators out of registers)
-    let (rest1, off2, rest2) = if w1.is_empty() {
-        (&w1[..0], 1, &w2[1..])
-    } else {
-        (&w1[1..], w1.len(), w2)
-    };
-    for (j, &wj) in rest1.iter().enumerate() {
-        accumulate(&mut acc, &m.data[(j + 1) * m.ld + r0..(j + 1) * m.ld + r0 + span], wj);
-    }
-    for (j, &wj) in rest2.iter().enumerate() {
-        let c = off2 + j;
-        accumulate(&mut acc, &m.data[c * m.ld + r0..c * m.ld + r0 + span], wj);
-    }
-    for (c, a) in acc.iter().enumerate() {
-        let start = r0 + c * LANES;
-        if start + LANES <= m.rows {
-            y[start..start + LANES].copy_from_slice(a);
-        } else {
-            for (k, v) in a.iter().enumerate().take(m.rows.saturating_sub(start)) {
-                y[start + k] = *v;
-            }
-        }
-    }
-}
-
-#[inline(always)]
-fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[f64], wj: f64) {
-    for (c, a) in acc.iter_mut().enumerate() {
-        for (k, v) in a.iter_mut().enumerate() {
-            *v += col[c * LANES + k] * wj;
-        }
-    }
-}
-
 /// `Σ a_i b_i` in a fixed order, vectorised: lane k of 8 accumulators sums
 /// the entries i ≡ k (mod 8) of the first 8⌊len/8⌋ left to right; the lanes
 /// are added as a fixed tree ((s0+s4)+(s2+s6))+((s1+s5)+(s3+s7)), then the
@@ -236,40 +162,26 @@ pub(crate) fn dot_inline(a: &[f64], b: &[f64]) -> f64 {
     {
         let full = a.len() / LANES * LANES;
         let mut acc = [0.0f64; LANES];
-        for (ca, cb) in a[..full].chunks_exact(LANES).zip(b[..full].chunks_exact(LANES)) {
+        // fixed-size chunks, so that the 8 lanes are one register (a
+        // `chunks_exact` zip was compiled to four 2-lane registers)
+        let (ca, cb) = (a[..full].as_chunks::<LANES>().0, b[..full].as_chunks::<LANES>().0);
+        for (x, y) in ca.iter().zip(cb) {
             for k in 0..LANES {
-                acc[k] += ca[k] * cb[k];
+                acc[k] += x[k] * y[k];
             }
         }
-        let mut s = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
+        // ((s0+s4)+(s2+s6))+((s1+s5)+(s3+s7)) as halvings of the register.
+        // `black_box` keeps the vectoriser from planning the loop around this
+        // tree (it then split the 8 lanes into four 2-lane registers, perf
+        // annotate); it costs one store and reload of the 8 sums
+        let acc = std::hint::black_box(acc);
+        let h = [acc[0] + acc[4], acc[1] + acc[5], acc[2] + acc[6], acc[3] + acc[7]];
+        let q = [h[0] + h[2], h[1] + h[3]];
+        let mut s = q[0] + q[1];
         for (x, y) in a[full..].iter().zip(&b[full..]) {
             s += x * y;
         }
         s
-    }
-}
-
-/// `y_i += d_i z_i + l_i z_(i−1) + u_i z_(i+1)` (in that order; the
-/// missing neighbours of the first and last entry count as 0): the 1×1 and
-/// 2×2 diagonal blocks of the modal step (`l`, `u` are zero outside the 2×2
-/// blocks), for callers inside a `pulp` dispatch (`n` ≥ 1).
-#[inline(always)]
-pub(crate) fn tri_add_inline(d: &[f64], l: &[f64], u: &[f64], z: &[f64], y: &mut [f64]) {
-    {
-        let n = d.len();
-        if n == 1 {
-            y[0] += d[0] * z[0] + l[0] * 0.0 + u[0] * 0.0;
-            return;
-        }
-        y[0] += d[0] * z[0] + l[0] * 0.0 + u[0] * z[1];
-        let m = n - 2;
-        let (ym, dm, lm, um) = (&mut y[1..1 + m], &d[1..1 + m], &l[1..1 + m], &u[1..1 + m]);
-        let (zm, z0, zp) = (&z[..m], &z[1..1 + m], &z[2..2 + m]);
-        for (((((yi, di), li), ui), a), (b, c)) in ym.iter_mut().zip(dm).zip(lm).zip(um).zip(z0).zip(zm.iter().zip(zp))
-        {
-            *yi += di * a + li * b + ui * c;
-        }
-        y[n - 1] += d[n - 1] * z[n - 1] + l[n - 1] * z[n - 2] + u[n - 1] * 0.0;
     }
 }
 

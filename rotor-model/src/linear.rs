@@ -77,16 +77,24 @@ pub(crate) enum LinearScratch {
 
 impl Linear {
     /// Discretises η̇ = A η + B u at step `h` (cubic input on
-    /// `unbalance_cols`) in the representation of `method`.
+    /// `unbalance_cols`; `contact_cols` are the contact-force inputs) in the
+    /// representation of `method`.
     pub(crate) fn new(
         a: &DMatrix<f64>,
         b: &DMatrix<f64>,
         h: f64,
         unbalance_cols: &[usize],
+        contact_cols: &[usize],
         method: LinearMethod,
     ) -> Result<Self, ModelError> {
         if method == LinearMethod::Modal {
-            return Ok(Self::Modal(Box::new(ModalLinear::new(a, b, h, unbalance_cols)?)));
+            return Ok(Self::Modal(Box::new(ModalLinear::new(
+                a,
+                b,
+                h,
+                unbalance_cols,
+                contact_cols,
+            )?)));
         }
         let (phi, gammas) = crate::discretize::discretize_polynomial(a, b, h, 3)?;
         Ok(Self::Permuted(Permuted::new(a, &phi, &gammas, unbalance_cols, method)?))
@@ -129,6 +137,30 @@ impl Linear {
         match self {
             Self::Permuted(p) => p.to_internal(eta),
             Self::Modal(m) => m.to_internal(eta),
+        }
+    }
+
+    /// Length of the internal vector (n, or the padded length for Modal).
+    pub(crate) fn n_internal(&self) -> usize {
+        match self {
+            Self::Permuted(p) => p.perm.len(),
+            Self::Modal(m) => m.n_internal(),
+        }
+    }
+
+    /// The n internal coordinates of a snapshot (Modal: without its padding).
+    pub(crate) fn pack(&self, q: &DVector<f64>) -> Vec<f64> {
+        match self {
+            Self::Permuted(_) => q.as_slice().to_vec(),
+            Self::Modal(m) => m.pack(q),
+        }
+    }
+
+    /// The internal vector from the n coordinates of a snapshot.
+    pub(crate) fn unpack(&self, coords: &[f64], q: &mut DVector<f64>) {
+        match self {
+            Self::Permuted(_) => q.copy_from_slice(coords),
+            Self::Modal(m) => m.unpack(coords, q),
         }
     }
 

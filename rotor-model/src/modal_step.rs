@@ -8,12 +8,36 @@
 //! probes (contact node y, x, ẏ, ẋ; monitor y, x) = rows of T · z     (O(n), not T z)
 //! ```
 //!
-//! Per decoupled component (bending plane) the 1×1 and 2×2 blocks come
-//! first and are stepped by one "diagonal-ish" kernel (three diagonals plus
-//! the input columns), then each dense block by one fused padded product
-//! [Φ_b | Γ_b] (`kernel.rs`). The work per sub-step is Σ b² + n m instead of
-//! the Blocked method's Σ (n/2)² + n m. The result differs from the Blocked
-//! method by rounding only, amplified by cond(T) (`tests/linear_methods.rs`).
+//! Layout. Per decoupled component (bending plane) the 1×1 and 2×2 blocks
+//! come first, then the dense blocks. Internally every segment (the small
+//! blocks of a component, each dense block) starts on its own multiple of 8
+//! slots and is padded with zeros to a multiple of 8, with 8 guard zeros
+//! before the first and after the last segment, so that every product of
+//! the step runs over whole 8-row chunks (no scalar tails, every store a
+//! whole chunk). Snapshots hold the n coordinates without the padding
+//! ([`ModalLinear::pack`], [`ModalLinear::unpack`]).
+//!
+//! The step, per 8-row chunk, accumulated in registers and stored once
+//! (one `pulp` dispatch for the whole sub-step, `kernel.rs` style: plain
+//! loops, no fused multiply–add, the same order of operations on every
+//! instruction set):
+//!
+//! ```text
+//! small blocks: y_i = ((d_i z_i + l_i z_(i−1)) + u_i z_(i+1)) + g_i0 w_0 + g_i1 w_1 + …
+//! dense block:  y_i = Σ_j φ_ij z_j (j left to right) + g_i0 w_0 + g_i1 w_1 + …
+//! ```
+//!
+//! w are the component's inputs whose columns are not zero on it: u₀
+//! (gravity, unbalance, external force), the Hermite coefficients c_hi,
+//! then the contact forces last. While every contact force of the component
+//! is exactly zero (out of contact, most of a run) the contact columns are
+//! left out: their terms are ±0, which cannot change a sum other than the
+//! sign of an exact zero, and the choice depends only on the state, so a
+//! run is still reproducible bit for bit.
+//!
+//! The work per sub-step is Σ b² + n m instead of the Blocked method's
+//! Σ (n/2)² + n m. The result differs from the Blocked method by rounding
+//! only, amplified by cond(T) (`tests/linear_methods.rs`).
 
 use std::ops::Range;
 
@@ -21,18 +45,33 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::ModelError;
 use crate::discretize::discretize_polynomial;
-use crate::kernel::{PaddedMatrix, dot, mul_vec2_inline, tri_add_inline};
+use crate::kernel::{dot, dot_inline};
 
-/// Modal stepper. Internal coordinates z: component by component, in each
-/// the small (1×1, 2×2) blocks first, then the dense blocks.
+/// Rows per chunk (one AVX-512 register, two AVX2 registers).
+const LANES: usize = 8;
+/// Chunks accumulated together (48 accumulators).
+const MAX_GROUP: usize = 6;
+
+fn pad(n: usize) -> usize {
+    n.div_ceil(LANES) * LANES
+}
+
+/// Modal stepper. See the module docs for the layout of the internal
+/// (padded) coordinates.
 #[derive(Debug, Clone)]
 pub(crate) struct ModalLinear {
-    /// physical = T z.
-    t: DMatrix<f64>,
+    /// Number of states n.
+    n: usize,
+    /// Length of the padded internal vector.
+    n_pad: usize,
+    /// For each of the n packed coordinates, its slot in the padded vector.
+    slots: Vec<usize>,
+    /// t_inv rows in packed order: z = T⁻¹ η.
     t_inv: DMatrix<f64>,
     comps: Vec<Comp>,
-    /// For each physical coordinate: its component's z range and the row of
-    /// T over it (the other entries of the row are exact zeros).
+    /// For each physical coordinate: the padded slot range of its component
+    /// and the row of T over it (zeros at the padding; the other entries of
+    /// the row are exact zeros).
     rows: Vec<(Range<usize>, Vec<f64>)>,
     n_blocks: usize,
     max_block: usize,
@@ -42,31 +81,43 @@ pub(crate) struct ModalLinear {
 
 #[derive(Debug, Clone)]
 struct Comp {
-    range: Range<usize>,
-    /// Number of leading coordinates in 1×1 and 2×2 blocks.
-    small: usize,
-    /// Diagonal, sub- and super-diagonal of the small blocks' Φ.
+    /// Padded slots of the small (1×1, 2×2) blocks: start and length (a
+    /// multiple of 8, 0 if there are none).
+    small_start: usize,
+    small_len: usize,
+    /// Diagonal, sub- and super-diagonal of the small blocks' Φ (zeros in
+    /// the padding and between blocks), `small_len` each.
     d: Vec<f64>,
     l: Vec<f64>,
     u: Vec<f64>,
-    /// [Γ₀ | Γ_hi] rows of the small blocks, the component's input columns.
-    g_small: PaddedMatrix,
+    /// Input columns on the small blocks, column-major, `small_len` rows.
+    g_small: Vec<f64>,
     dense: Vec<Dense>,
-    /// Columns of u₀ and of c_hi that are not zero on the component.
+    /// Columns of u₀ (not contact) and of c_hi that are not zero on the
+    /// component, then its contact columns of u₀.
     u0_cols: Vec<usize>,
     hi_cols: Vec<usize>,
+    contact_cols: Vec<usize>,
 }
 
-/// (rows, Φ_b, Γ₀,b, Γ_hi,b) of one block.
-type BlockParts = (Range<usize>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
+impl Comp {
+    fn n_in(&self) -> usize {
+        self.u0_cols.len() + self.hi_cols.len() + self.contact_cols.len()
+    }
+}
 
 #[derive(Debug, Clone)]
 struct Dense {
+    /// First padded slot, number of coordinates, padded length.
     start: usize,
     len: usize,
-    /// [Φ_b | Γ₀,b | Γ_hi,b] over the component's input columns, padded.
-    fused: PaddedMatrix,
+    ld: usize,
+    /// [Φ_b | input columns], column-major, `ld` rows (zero padding).
+    m: Vec<f64>,
 }
+
+/// (Φ_b, Γ₀,b, Γ_hi,b) of one block.
+type BlockParts = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
 
 /// Work space of [`ModalLinear::step`].
 #[derive(Debug, Clone)]
@@ -77,18 +128,20 @@ pub(crate) struct ModalScratch {
 
 impl ModalLinear {
     /// Block-diagonalises `a` and discretises each block at step `h` with
-    /// the cubic input on `unbalance_cols`.
+    /// the cubic input on `unbalance_cols`. `contact_cols` are the input
+    /// columns of the contact forces (left out of a component's step while
+    /// they are all zero).
     pub(crate) fn new(
         a: &DMatrix<f64>,
         b: &DMatrix<f64>,
         h: f64,
         unbalance_cols: &[usize],
+        contact_cols: &[usize],
     ) -> Result<Self, ModelError> {
         let n = a.nrows();
         let bd = crate::block_diagonalize(a)?;
         let sizes: Vec<usize> = crate::linear::coupled_blocks(a).iter().map(|c| c.len()).collect();
         // blocks of each component; small ones first
-        let mut order = Vec::with_capacity(n);
         let mut comp_blocks: Vec<Vec<Range<usize>>> = Vec::new();
         let mut start = 0;
         let mut bi = 0;
@@ -99,7 +152,7 @@ impl ModalLinear {
                 mine.push(bd.blocks[bi].clone());
                 bi += 1;
             }
-            if mine.iter().map(|r| r.len()).sum::<usize>() != size {
+            if mine.iter().map(|r| r.len()).sum::<usize>() != size || mine.iter().any(|r| r.start < start) {
                 return Err(ModelError::Numerical(
                     "modal step: blocks do not match the decoupled components".into(),
                 ));
@@ -108,133 +161,192 @@ impl ModalLinear {
             comp_blocks.push(mine);
             start = end;
         }
-        let mut new_ranges: Vec<Vec<Range<usize>>> = Vec::new();
+        // packed order (block_diagonalize's coordinates, reordered) and padded slots
+        let mut order = Vec::with_capacity(n);
+        let mut slots = Vec::with_capacity(n);
+        let mut next_slot = LANES;
+        let mut layout = Vec::new(); // per component: (slot range, small (packed range, slot), dense [(packed range, slot)])
         for blocks in &comp_blocks {
-            let mut rs = Vec::new();
-            for r in blocks {
-                rs.push(order.len()..order.len() + r.len());
-                order.extend(r.clone());
+            let comp_start = next_slot;
+            let small: usize = blocks.iter().filter(|r| r.len() <= 2).map(|r| r.len()).sum();
+            let small_slot = next_slot;
+            let packed_small = order.len()..order.len() + small;
+            for r in blocks.iter().filter(|r| r.len() <= 2) {
+                for i in r.clone() {
+                    slots.push(next_slot);
+                    order.push(i);
+                    next_slot += 1;
+                }
             }
-            new_ranges.push(rs);
+            next_slot = small_slot + pad(small);
+            let mut dense = Vec::new();
+            for r in blocks.iter().filter(|r| r.len() > 2) {
+                let slot = next_slot;
+                let packed = order.len()..order.len() + r.len();
+                for (k, i) in r.clone().enumerate() {
+                    slots.push(slot + k);
+                    order.push(i);
+                }
+                next_slot = slot + pad(r.len());
+                dense.push((packed, slot));
+            }
+            layout.push((comp_start..next_slot, (packed_small, small_slot), dense));
         }
+        let n_pad = next_slot + LANES;
         let t = DMatrix::from_fn(n, n, |i, j| bd.t[(i, order[j])]);
         let t_inv = DMatrix::from_fn(n, n, |i, j| bd.t_inv[(order[i], j)]);
         let lambda = DMatrix::from_fn(n, n, |i, j| bd.lambda[(order[i], order[j])]);
         let tb = &t_inv * b;
         let m_u = unbalance_cols.len();
+        // Φ_b, Γ₀,b, Γ_hi,b of the block on packed rows r
+        let discretise = |r: Range<usize>| -> Result<BlockParts, ModelError> {
+            let lb = lambda.view((r.start, r.start), (r.len(), r.len())).into_owned();
+            let bb = tb.rows(r.start, r.len()).into_owned();
+            let (phi, gammas) = discretize_polynomial(&lb, &bb, h, 3)?;
+            let mut hi = DMatrix::zeros(r.len(), 3 * m_u);
+            for (j, g) in gammas[1..].iter().enumerate() {
+                for (k, &c) in unbalance_cols.iter().enumerate() {
+                    hi.set_column(j * m_u + k, &g.column(c));
+                }
+            }
+            Ok((phi, gammas[0].clone(), hi))
+        };
         let mut comps = Vec::new();
-        let mut cstart = 0;
-        for (ci, ranges) in new_ranges.iter().enumerate() {
-            let range = cstart..cstart + sizes[ci];
-            cstart = range.end;
-            // per block: Φ_b, [Γ₀,b | Γ_hi,b] (all input columns)
-            let mut parts = Vec::new();
-            for r in ranges {
-                let lb = lambda.view((r.start, r.start), (r.len(), r.len())).into_owned();
-                let bb = tb.rows(r.start, r.len()).into_owned();
-                let (phi, gammas) = discretize_polynomial(&lb, &bb, h, 3)?;
-                let mut hi = DMatrix::zeros(r.len(), 3 * m_u);
-                for (j, g) in gammas[1..].iter().enumerate() {
-                    for (k, &c) in unbalance_cols.iter().enumerate() {
-                        hi.set_column(j * m_u + k, &g.column(c));
-                    }
-                }
-                parts.push((r.clone(), phi, gammas[0].clone(), hi));
+        let mut comp_slots = Vec::new();
+        let mut n_blocks = 0;
+        for ((slot_range, (packed_small, small_slot), dense_layout), blocks) in layout.iter().zip(&comp_blocks) {
+            // small blocks, in packed order: each its own discretisation
+            let mut small_parts = Vec::new();
+            let mut off = packed_small.start;
+            for r in blocks.iter().filter(|r| r.len() <= 2) {
+                small_parts.push((off - packed_small.start, discretise(off..off + r.len())?));
+                off += r.len();
             }
-            let nonzero = |pick: &dyn Fn(&BlockParts) -> &DMatrix<f64>| {
-                let cols = pick(&parts[0]).ncols();
-                (0..cols)
-                    .filter(|&j| parts.iter().any(|p| pick(p).column(j).iter().any(|v| *v != 0.0)))
-                    .collect::<Vec<usize>>()
+            let dense_parts = dense_layout
+                .iter()
+                .map(|(packed, _)| discretise(packed.clone()))
+                .collect::<Result<Vec<_>, _>>()?;
+            n_blocks += small_parts.len() + dense_parts.len();
+            let all = || small_parts.iter().map(|(_, p)| p).chain(dense_parts.iter());
+            let nonzero = |pick: &dyn Fn(&BlockParts) -> &DMatrix<f64>, j: usize| {
+                all().any(|p| pick(p).column(j).iter().any(|v| *v != 0.0))
             };
-            let u0_cols = nonzero(&|p| &p.2);
-            let hi_cols = nonzero(&|p| &p.3);
-            let input_columns = |g0: &DMatrix<f64>, hi: &DMatrix<f64>| -> Vec<Vec<f64>> {
-                let mut cols: Vec<Vec<f64>> = u0_cols
+            let u0_nonzero: Vec<usize> = (0..b.ncols()).filter(|&j| nonzero(&|p| &p.1, j)).collect();
+            let u0_cols: Vec<usize> = u0_nonzero
+                .iter()
+                .copied()
+                .filter(|j| !contact_cols.contains(j))
+                .collect();
+            let comp_contact: Vec<usize> = u0_nonzero
+                .iter()
+                .copied()
+                .filter(|j| contact_cols.contains(j))
+                .collect();
+            let hi_cols: Vec<usize> = (0..3 * m_u).filter(|&j| nonzero(&|p| &p.2, j)).collect();
+            // the input columns of a block, in the step's order
+            let inputs = |g0: &DMatrix<f64>, hi: &DMatrix<f64>| -> Vec<Vec<f64>> {
+                let col = |g: &DMatrix<f64>, j: usize| g.column(j).iter().copied().collect::<Vec<f64>>();
+                u0_cols
                     .iter()
-                    .map(|&j| g0.column(j).iter().copied().collect())
-                    .collect();
-                cols.extend(
-                    hi_cols
-                        .iter()
-                        .map(|&j| hi.column(j).iter().copied().collect::<Vec<f64>>()),
-                );
-                cols
+                    .map(|&j| col(g0, j))
+                    .chain(hi_cols.iter().map(|&j| col(hi, j)))
+                    .chain(comp_contact.iter().map(|&j| col(g0, j)))
+                    .collect()
             };
-            let small: usize = ranges.iter().filter(|r| r.len() <= 2).map(|r| r.len()).sum();
-            let (mut d, mut l, mut u) = (vec![0.0; small], vec![0.0; small], vec![0.0; small]);
-            let n_in = u0_cols.len() + hi_cols.len();
-            let mut g_cols = vec![vec![0.0; small]; n_in];
-            let mut dense = Vec::new();
-            for (r, phi, g0, hi) in &parts {
-                let off = r.start - range.start;
-                let cols = input_columns(g0, hi);
-                if r.len() <= 2 {
-                    for i in 0..r.len() {
-                        d[off + i] = phi[(i, i)];
-                        for (gc, c) in g_cols.iter_mut().zip(&cols) {
-                            gc[off + i] = c[i];
-                        }
+            let n_in = u0_cols.len() + hi_cols.len() + comp_contact.len();
+            let small_len = pad(packed_small.len());
+            let (mut d, mut l, mut u) = (vec![0.0; small_len], vec![0.0; small_len], vec![0.0; small_len]);
+            let mut g_small = vec![0.0; small_len * n_in];
+            for (off, (phi, g0, hi)) in &small_parts {
+                let cols = inputs(g0, hi);
+                for i in 0..phi.nrows() {
+                    d[off + i] = phi[(i, i)];
+                    for (j, c) in cols.iter().enumerate() {
+                        g_small[j * small_len + off + i] = c[i];
                     }
-                    if r.len() == 2 {
-                        u[off] = phi[(0, 1)];
-                        l[off + 1] = phi[(1, 0)];
-                    }
-                } else {
-                    let mut all: Vec<Vec<f64>> = phi.column_iter().map(|c| c.iter().copied().collect()).collect();
-                    all.extend(cols);
-                    dense.push(Dense {
-                        start: r.start,
-                        len: r.len(),
-                        fused: PaddedMatrix::from_columns(r.len(), &all),
-                    });
+                }
+                if phi.nrows() == 2 {
+                    u[*off] = phi[(0, 1)];
+                    l[off + 1] = phi[(1, 0)];
                 }
             }
+            let dense = dense_layout
+                .iter()
+                .zip(&dense_parts)
+                .map(|((packed, slot), (phi, g0, hi))| {
+                    let (len, ld) = (packed.len(), pad(packed.len()));
+                    let cols: Vec<Vec<f64>> = phi
+                        .column_iter()
+                        .map(|c| c.iter().copied().collect())
+                        .chain(inputs(g0, hi))
+                        .collect();
+                    let mut m = vec![0.0; ld * cols.len()];
+                    for (j, c) in cols.iter().enumerate() {
+                        m[j * ld..j * ld + len].copy_from_slice(c);
+                    }
+                    Dense {
+                        start: *slot,
+                        len,
+                        ld,
+                        m,
+                    }
+                })
+                .collect();
             comps.push(Comp {
-                range,
-                small,
+                small_start: *small_slot,
+                small_len,
                 d,
                 l,
                 u,
-                g_small: PaddedMatrix::from_columns(small, &g_cols),
+                g_small,
                 dense,
                 u0_cols,
                 hi_cols,
+                contact_cols: comp_contact,
             });
+            // packed coordinates of this component
+            let packed_end = dense_layout.last().map_or(packed_small.end, |(p, _)| p.end);
+            comp_slots.push((slot_range.clone(), packed_small.start..packed_end));
         }
         let rows = (0..n)
             .map(|i| {
-                let c = comps
+                let own = comp_slots
                     .iter()
-                    .find(|c| (0..n).all(|j| c.range.contains(&j) || t[(i, j)] == 0.0))
-                    .map(|c| c.range.clone())
-                    .unwrap_or(0..n);
-                let v = c.clone().map(|j| t[(i, j)]).collect();
-                (c, v)
+                    .find(|(_, packed)| (0..n).all(|j| packed.contains(&j) || t[(i, j)] == 0.0));
+                let (range, packed) = match own {
+                    Some((s, p)) => (s.clone(), p.clone()),
+                    None => (LANES..n_pad - LANES, 0..n),
+                };
+                let mut row = vec![0.0; range.len()];
+                for j in packed {
+                    row[slots[j] - range.start] = t[(i, j)];
+                }
+                (range, row)
             })
             .collect();
         Ok(Self {
-            t,
+            n,
+            n_pad,
+            slots,
             t_inv,
             comps,
             rows,
-            n_blocks: bd.blocks.len(),
+            n_blocks,
             max_block: bd.max_block(),
             condition: bd.condition,
             arch: pulp::Arch::new(),
         })
     }
 
+    /// Length of the internal (padded) vector.
+    pub(crate) fn n_internal(&self) -> usize {
+        self.n_pad
+    }
+
     pub(crate) fn scratch(&self) -> ModalScratch {
-        let n = self.t.nrows();
-        let n_in = self
-            .comps
-            .iter()
-            .map(|c| c.u0_cols.len() + c.hi_cols.len())
-            .max()
-            .unwrap_or(0);
+        let n_in = self.comps.iter().map(Comp::n_in).max().unwrap_or(0);
         ModalScratch {
-            next: DVector::zeros(n),
+            next: DVector::zeros(self.n_pad),
             w_in: vec![0.0; n_in],
         }
     }
@@ -251,22 +363,41 @@ impl ModalLinear {
         self.condition
     }
 
-    /// z = T⁻¹ η.
+    /// The padded internal vector of z = T⁻¹ η.
     pub(crate) fn to_internal(&self, eta: &DVector<f64>) -> DVector<f64> {
-        &self.t_inv * eta
+        let z = &self.t_inv * eta;
+        let mut q = DVector::zeros(self.n_pad);
+        self.unpack(z.as_slice(), &mut q);
+        q
     }
 
-    /// η = T z into `out` (no allocation), component by component.
-    pub(crate) fn to_physical_into(&self, z: &DVector<f64>, out: &mut DVector<f64>) {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = self.coordinate(i, z);
+    /// The n coordinates z of the padded vector q (for snapshots).
+    pub(crate) fn pack(&self, q: &DVector<f64>) -> Vec<f64> {
+        self.slots.iter().map(|&s| q[s]).collect()
+    }
+
+    /// The padded vector of n coordinates z (padding and guards zero).
+    pub(crate) fn unpack(&self, z: &[f64], q: &mut DVector<f64>) {
+        assert_eq!(z.len(), self.n, "modal coordinates");
+        assert_eq!(q.len(), self.n_pad, "padded vector");
+        q.fill(0.0);
+        for (&s, &v) in self.slots.iter().zip(z) {
+            q[s] = v;
         }
     }
 
-    /// Physical coordinate i of T z (one dot product over its component).
-    pub(crate) fn coordinate(&self, i: usize, z: &DVector<f64>) -> f64 {
+    /// η = T z into `out` (no allocation), component by component.
+    pub(crate) fn to_physical_into(&self, q: &DVector<f64>, out: &mut DVector<f64>) {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.coordinate(i, q);
+        }
+    }
+
+    /// Physical coordinate i of T z (one dot product over its component,
+    /// the same function and order as the probes of [`ModalLinear::step`]).
+    pub(crate) fn coordinate(&self, i: usize, q: &DVector<f64>) -> f64 {
         let (r, row) = &self.rows[i];
-        dot(self.arch, row, &z.as_slice()[r.clone()])
+        dot(self.arch, row, &q.as_slice()[r.clone()])
     }
 
     /// z ← Φ z + Γ₀ u0 + Γ_hi c_hi, block by block, then the physical
@@ -289,15 +420,14 @@ impl ModalLinear {
             w_in,
             u0,
             c_hi,
+            probe_coords,
+            probe_vals,
         });
         std::mem::swap(q, next);
-        for (v, &i) in probe_vals.iter_mut().zip(probe_coords) {
-            *v = self.coordinate(i, q);
-        }
     }
 }
 
-/// The block products of one sub-step as one `pulp` operation.
+/// One sub-step as one `pulp` operation.
 struct StepOp<'a> {
     me: &'a ModalLinear,
     z: &'a [f64],
@@ -305,6 +435,8 @@ struct StepOp<'a> {
     w_in: &'a mut [f64],
     u0: &'a [f64],
     c_hi: &'a [f64],
+    probe_coords: &'a [usize],
+    probe_vals: &'a mut [f64],
 }
 
 impl pulp::WithSimd for StepOp<'_> {
@@ -319,29 +451,217 @@ impl pulp::WithSimd for StepOp<'_> {
             w_in,
             u0,
             c_hi,
+            probe_coords,
+            probe_vals,
         } = self;
         for c in &me.comps {
-            let n_in = c.u0_cols.len() + c.hi_cols.len();
+            let (n0, n1) = (c.u0_cols.len(), c.u0_cols.len() + c.hi_cols.len());
             for (slot, &j) in w_in.iter_mut().zip(&c.u0_cols) {
                 *slot = u0[j];
             }
-            for (slot, &j) in w_in[c.u0_cols.len()..].iter_mut().zip(&c.hi_cols) {
+            for (slot, &j) in w_in[n0..].iter_mut().zip(&c.hi_cols) {
                 *slot = c_hi[j];
             }
-            let w_in = &w_in[..n_in];
-            if c.small > 0 {
-                let r = c.range.start..c.range.start + c.small;
-                let y = &mut next[r.clone()];
-                if n_in > 0 {
-                    mul_vec2_inline(&c.g_small, w_in, &[], y);
-                } else {
-                    y.fill(0.0);
-                }
-                tri_add_inline(&c.d, &c.l, &c.u, &z[r], y);
+            let mut touching = false;
+            for (slot, &j) in w_in[n1..].iter_mut().zip(&c.contact_cols) {
+                *slot = u0[j];
+                touching |= u0[j] != 0.0;
+            }
+            // while the contact forces are zero their columns add ±0: left out
+            let w = &w_in[..if touching { c.n_in() } else { n1 }];
+            if c.small_len > 0 {
+                small_step(c, z, w, next);
             }
             for b in &c.dense {
-                let r = b.start..b.start + b.len;
-                mul_vec2_inline(&b.fused, &z[r.clone()], w_in, &mut next[r]);
+                dense_step(b, z, w, next);
+            }
+        }
+        for (v, &i) in probe_vals.iter_mut().zip(probe_coords) {
+            let (r, row) = &me.rows[i];
+            *v = dot_inline(row, &next[r.clone()]);
+        }
+    }
+}
+
+/// The small blocks of a component, group by group of chunks.
+#[inline(always)]
+fn small_step(c: &Comp, z: &[f64], w: &[f64], next: &mut [f64]) {
+    let chunks = c.small_len / LANES;
+    let mut c0 = 0;
+    while c0 < chunks {
+        let g = (chunks - c0).min(MAX_GROUP);
+        match g {
+            1 => small_group::<1>(c, c0, z, w, next),
+            2 => small_group::<2>(c, c0, z, w, next),
+            3 => small_group::<3>(c, c0, z, w, next),
+            4 => small_group::<4>(c, c0, z, w, next),
+            5 => small_group::<5>(c, c0, z, w, next),
+            _ => small_group::<MAX_GROUP>(c, c0, z, w, next),
+        }
+        c0 += g;
+    }
+}
+
+/// Rows `8 c0 .. 8 (c0 + G)` of the small blocks: three diagonals, then
+/// the input columns, in registers; stored whole.
+#[inline(always)]
+fn small_group<const G: usize>(c: &Comp, c0: usize, z: &[f64], w: &[f64], next: &mut [f64]) {
+    let r0 = c0 * LANES;
+    let span = G * LANES;
+    let s = c.small_start + r0;
+    let (zc, zm, zp) = (&z[s..s + span], &z[s - 1..s - 1 + span], &z[s + 1..s + 1 + span]);
+    let (d, l, u) = (&c.d[r0..r0 + span], &c.l[r0..r0 + span], &c.u[r0..r0 + span]);
+    let mut acc = [[0.0f64; LANES]; G];
+    for (ci, a) in acc.iter_mut().enumerate() {
+        for (k, v) in a.iter_mut().enumerate() {
+            let i = ci * LANES + k;
+            *v = d[i] * zc[i] + l[i] * zm[i] + u[i] * zp[i];
+        }
+    }
+    for (j, &wj) in w.iter().enumerate() {
+        let off = j * c.small_len + r0;
+        accumulate(&mut acc, &c.g_small[off..off + span], wj);
+    }
+    store(&acc, &mut next[s..s + span]);
+}
+
+/// One dense block, group by group of chunks.
+#[inline(always)]
+fn dense_step(b: &Dense, z: &[f64], w: &[f64], next: &mut [f64]) {
+    let chunks = b.ld / LANES;
+    let mut c0 = 0;
+    while c0 < chunks {
+        let g = (chunks - c0).min(MAX_GROUP);
+        match g {
+            1 => dense_group::<1>(b, c0, z, w, next),
+            2 => dense_group::<2>(b, c0, z, w, next),
+            3 => dense_group::<3>(b, c0, z, w, next),
+            4 => dense_group::<4>(b, c0, z, w, next),
+            5 => dense_group::<5>(b, c0, z, w, next),
+            _ => dense_group::<MAX_GROUP>(b, c0, z, w, next),
+        }
+        c0 += g;
+    }
+}
+
+/// Rows `8 c0 .. 8 (c0 + G)` of a dense block: Φ_b z_b column by column,
+/// then the input columns, in registers; stored whole.
+#[inline(always)]
+fn dense_group<const G: usize>(b: &Dense, c0: usize, z: &[f64], w: &[f64], next: &mut [f64]) {
+    let r0 = c0 * LANES;
+    let span = G * LANES;
+    let zb = &z[b.start..b.start + b.len];
+    let mut acc = [[0.0f64; LANES]; G];
+    let first = &b.m[r0..r0 + span];
+    for (ci, a) in acc.iter_mut().enumerate() {
+        for (k, v) in a.iter_mut().enumerate() {
+            *v = first[ci * LANES + k] * zb[0];
+        }
+    }
+    for (j, &zj) in zb.iter().enumerate().skip(1) {
+        let off = j * b.ld + r0;
+        accumulate(&mut acc, &b.m[off..off + span], zj);
+    }
+    for (j, &wj) in w.iter().enumerate() {
+        let off = (b.len + j) * b.ld + r0;
+        accumulate(&mut acc, &b.m[off..off + span], wj);
+    }
+    let s = b.start + r0;
+    store(&acc, &mut next[s..s + span]);
+}
+
+#[inline(always)]
+fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[f64], wj: f64) {
+    for (ci, a) in acc.iter_mut().enumerate() {
+        for (k, v) in a.iter_mut().enumerate() {
+            *v += col[ci * LANES + k] * wj;
+        }
+    }
+}
+
+#[inline(always)]
+fn store<const G: usize>(acc: &[[f64; LANES]; G], y: &mut [f64]) {
+    for (ci, a) in acc.iter().enumerate() {
+        y[ci * LANES..(ci + 1) * LANES].copy_from_slice(a);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{DMatrix, DVector};
+
+    use super::ModalLinear;
+
+    /// One padded, vectorised step against the same step done with whole
+    /// matrices: Φ_Λ, Γ_j,Λ = blockdiag(discretize_polynomial(Λ_b, (T⁻¹B)_b))
+    /// in `block_diagonalize`'s order, z⁺ = Φ_Λ z + Γ₀,Λ u₀ + Σ Γ_j,Λ c_j,
+    /// compared as T z⁺: out of contact
+    /// (the contact columns left out) and in contact, every probe against
+    /// `coordinate`, and pack/unpack. They differ by the order of the sums
+    /// and the rounding of T z only (measured 1.0e-14 of the largest
+    /// coordinate; asserted 1e-13); a wrong slot, column or diagonal gives
+    /// O(1) errors.
+    #[test]
+    fn padded_step_equals_the_whole_matrix_step() {
+        let rotor = crate::Rotor::new(crate::presets::paper()).unwrap();
+        let layout = rotor.input_layout();
+        let unb: Vec<usize> = layout.unbalance.iter().flat_map(|r| r.clone()).collect();
+        let con: Vec<usize> = layout.contacts.iter().flat_map(|r| r.clone()).collect();
+        let (a, b, h) = (rotor.state_matrix(), rotor.input_matrix(), 1e-5);
+        let m = ModalLinear::new(a, b, h, &unb, &con).unwrap();
+        let n = a.nrows();
+        let bd = crate::block_diagonalize(a).unwrap();
+        // per block, as the stepper (a whole-matrix exponential of Λ_bd differs
+        // by 5e-13: its scaling follows the largest block)
+        let tb = &bd.t_inv * b;
+        let mut phi = DMatrix::zeros(n, n);
+        let mut gammas = vec![DMatrix::zeros(n, b.ncols()); 4];
+        for r in &bd.blocks {
+            let lb = bd.lambda.view((r.start, r.start), (r.len(), r.len())).into_owned();
+            let (p, g) = crate::discretize_polynomial(&lb, &tb.rows(r.start, r.len()).into_owned(), h, 3).unwrap();
+            phi.view_mut((r.start, r.start), (r.len(), r.len())).copy_from(&p);
+            for (all, gj) in gammas.iter_mut().zip(&g) {
+                all.rows_mut(r.start, r.len()).copy_from(gj);
+            }
+        }
+        // a state of the run-up (realistic scales of displacements and velocities)
+        let mut run = crate::TruthIntegrator::new(&rotor, Default::default()).unwrap();
+        run.advance_to(0.2);
+        let eta = run.state();
+        let mut z = &bd.t_inv * &eta;
+        let mut q = m.to_internal(&eta);
+        let packed = m.pack(&q);
+        let mut q2 = DVector::zeros(m.n_internal());
+        m.unpack(&packed, &mut q2);
+        assert_eq!(q, q2);
+        let probes: Vec<usize> = (0..n).collect();
+        let mut vals = vec![0.0; n];
+        let mut s = m.scratch();
+        let mut got = DVector::zeros(n);
+        for contact in [[0.0, 0.0], [1.5e3, -2.5e2]] {
+            let mut u0 = vec![0.0; b.ncols()];
+            u0[layout.unbalance[0].start] = 3.0;
+            u0[layout.unbalance[0].start + 1] = -1.0;
+            u0[layout.gravity.unwrap()] = 1.0;
+            u0[con[0]] = contact[0];
+            u0[con[1]] = contact[1];
+            let c_hi: Vec<f64> = (0..3 * unb.len()).map(|j| (j as f64 + 1.0) * 1e5).collect();
+            let mut next = &phi * &z + &gammas[0] * DVector::from_column_slice(&u0);
+            for (j, g) in gammas[1..].iter().enumerate() {
+                for (k, &c) in unb.iter().enumerate() {
+                    next += g.column(c) * c_hi[j * unb.len() + k];
+                }
+            }
+            z = next;
+            let want = &bd.t * &z;
+            m.step(&mut q, &mut s, &u0, &c_hi, &probes, &mut vals);
+            m.to_physical_into(&q, &mut got);
+            let err = (&got - &want).amax() / want.amax();
+            println!("contact {contact:?}: {err:.2e}");
+            assert!(err <= 1e-13, "contact {contact:?}: {err:.2e}");
+            // the probes of the step are `coordinate` bit for bit
+            for (i, v) in vals.iter().enumerate() {
+                assert_eq!(v.to_bits(), got[i].to_bits(), "probe {i}");
             }
         }
     }

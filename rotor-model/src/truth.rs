@@ -185,11 +185,13 @@ impl TruthIntegrator {
         settings.validate(rotor.n_states())?;
         let layout = rotor.input_layout().clone();
         let unbalance_cols: Vec<usize> = layout.unbalance.iter().flat_map(|r| r.clone()).collect();
+        let contact_cols: Vec<usize> = layout.contacts.iter().flat_map(|r| r.clone()).collect();
         let linear = Linear::new(
             rotor.state_matrix(),
             rotor.input_matrix(),
             settings.step,
             &unbalance_cols,
+            &contact_cols,
             settings.linear,
         )?;
         let cfg = rotor.config();
@@ -216,7 +218,7 @@ impl TruthIntegrator {
                 }
             })
             .collect();
-        let n_states = rotor.n_states();
+        let n_internal = linear.n_internal();
         let scratch = linear.scratch();
         let mut me = Self {
             rotor: rotor.clone(),
@@ -237,7 +239,7 @@ impl TruthIntegrator {
                 contact_steps: vec![0; cfg.contacts.len()],
                 first_contact: None,
             },
-            q: DVector::zeros(n_states),
+            q: DVector::zeros(n_internal),
             scratch,
             probe_vals: vec![0.0; probe_coords.len()],
             probe_coords,
@@ -402,7 +404,7 @@ impl TruthIntegrator {
 
     /// The full physical state η at the current grid point.
     pub fn state(&self) -> DVector<f64> {
-        let mut out = DVector::zeros(self.q.len());
+        let mut out = DVector::zeros(self.rotor.n_states());
         self.state_into(&mut out);
         out
     }
@@ -411,7 +413,7 @@ impl TruthIntegrator {
     /// 2 n_dof values). O(n) per value for [`LinearMethod::Modal`] (rows of
     /// T over the plane), a copy otherwise.
     pub fn state_into(&self, out: &mut DVector<f64>) {
-        assert_eq!(out.len(), self.q.len(), "state_into: output length");
+        assert_eq!(out.len(), self.rotor.n_states(), "state_into: output length");
         self.linear.to_physical_into(&self.q, out);
     }
 
@@ -447,7 +449,7 @@ impl TruthIntegrator {
     /// A snapshot of everything that evolves.
     pub fn snapshot(&self) -> TruthState {
         let mut s = self.state.clone();
-        s.coords = self.q.as_slice().to_vec();
+        s.coords = self.linear.pack(&self.q);
         if self.settings.linear == LinearMethod::Modal {
             s.coords.push(MODAL_TAG);
         }
@@ -457,7 +459,7 @@ impl TruthIntegrator {
     /// Restores a snapshot taken from an integrator of the same rotor and
     /// settings.
     pub fn restore(&mut self, s: &TruthState) -> Result<(), ModelError> {
-        let n = self.q.len();
+        let n = self.rotor.n_states();
         let modal = self.settings.linear == LinearMethod::Modal;
         let tagged = s.coords.len() == n + 1 && s.coords[n].to_bits() == MODAL_TAG.to_bits();
         if (s.coords.len() == n && modal) || (tagged && !modal) {
@@ -490,7 +492,7 @@ impl TruthIntegrator {
                 got: s.contact_params.len(),
             });
         }
-        self.q.copy_from_slice(&s.coords[..n]);
+        self.linear.unpack(&s.coords[..n], &mut self.q);
         self.state = s.clone();
         self.state.coords.clear();
         self.carry.k = u64::MAX;

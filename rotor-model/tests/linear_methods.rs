@@ -78,7 +78,11 @@ fn modal_agrees_with_blocked_before_contact() {
         modal.linear_max_block(),
         modal.linear_condition()
     );
-    assert_eq!(modal.linear_max_block(), 14);
+    // the blocks split each plane (36 states); their sizes are
+    // `block_diagonalize`'s choice (14 and 3 with the grouping of
+    // 2026-12-12, smaller with later ones)
+    assert!(modal.linear_max_block() < rotor.n_states() / 2);
+    assert!(modal.linear_blocks() > 2);
     for t in [0.1, 0.5, 0.67] {
         blocked.advance_to(t);
         modal.advance_to(t);
