@@ -16,7 +16,7 @@
 //! differences as it amplifies those of the modal basis
 //! (`modal_equivalence.rs`: R = 1e-12 against a state of 1e-4, a single 1
 //! ms step unstable in contact), most in the first samples, where the
-update shrinks P by eight orders of magnitude. Asserted: the physical state relative to
+//! first updates shrink `P0 = 1e-4 I` onto the measured directions. Asserted: the physical state relative to
 //! its largest mechanical entry (k_s, μ relative to themselves), the
 //! covariance relative to its largest entry and the NIS relative, within
 //! `TOL`; every step's outcome, the work counters and the gate counters
@@ -94,10 +94,10 @@ fn nis(s: &StepStatus) -> Option<f64> {
 /// channel at every 89th (skipped).
 fn sample(k: usize, sigma: f64) -> Vec<f64> {
     let mut z = truth().measurements[k].clone();
-    if k >= 650 && k % 97 == 0 {
+    if k >= 650 && k.is_multiple_of(97) {
         z[0] += 100.0 * sigma;
     }
-    if k % 89 == 0 {
+    if k.is_multiple_of(89) {
         z[1] = f64::NAN;
     }
     z
