@@ -7,15 +7,22 @@
 //! ```
 //!
 //! Each block is a 1×1 (real eigenvalue), a 2×2 (complex pair a ± ib, basis
-//! Re v, Im v) or one larger block that holds every eigenvalue whose own
+//! Re v, Im v) or a larger block that holds eigenvalues whose own
 //! eigenvector basis would be ill-conditioned. For the rotor with
 //! stiffness-proportional damping (α = 0.002 s), every bending mode above
 //! 1/α = 500 rad/s is overdamped and its slow root −ω²α/2 + √((ω²α/2)² − ω²)
-//! tends to −1/α: a dozen nearly equal real eigenvalues per plane with
-//! nearly parallel eigenvectors (a full eigenvector basis of the paper's A
-//! has a condition number of about 4e6 after balancing). Keeping that
-//! cluster as one dense block with an orthonormal basis of its invariant
-//! subspace gives a basis with a condition number of about 50.
+//! tends to −1/α: per plane a dozen (8 elements) to 250 (128 elements)
+//! real eigenvalues within 1 of −500, down to 1e-8 apart. Their exact
+//! eigenvectors are well-conditioned (the cluster block, decomposed alone,
+//! has an eigenvector matrix of condition 1.000), but an eigensolver at the
+//! scale of the whole A (max |entry| 5e8 at 128 elements, balanced) resolves
+//! them only to ε‖A‖/gap, and its left and right vectors of the cluster come
+//! out mixed differently, so their projectors look ill-conditioned. One level
+//! keeps the cluster, with the nearly defective pairs of the modes near
+//! critical damping, as one dense block (14 states per plane on the paper
+//! rotor, 301 at 128 elements); the refinement (step 5) decomposes that
+//! block again at its own scale, where the gaps are resolved
+//! (`docs/blockdiag.md` has the numbers).
 //!
 //! Steps:
 //!
@@ -37,9 +44,23 @@
 //!    well-conditioned), its left basis likewise from the right eigenvectors.
 //! 4. T (balanced) = [R of each unit | R of the group], T⁻¹ by LU,
 //!    Λ = T⁻¹ Ab T; the off-block part of Λ is measured and set to zero.
-//!    [`BlockDiagonal::residual`] and [`BlockDiagonal::condition`] report how
-//!    good the result is, and the function returns an error when either
-//!    exceeds its bound in [`BlockDiagSettings`].
+//!    An off-block entry couples two blocks (and they are merged) if it is
+//!    above `max_coupling` relative to the larger scale of the two blocks
+//!    and above its own error bound: the rounding of T⁻¹ Ab T
+//!    (γ_n |T⁻¹||Ab||T|, γ_n = 2nε) plus, from step 5, the error inherited
+//!    from the level above.
+//! 5. Refinement (`levels` > 0): every block larger than 2×2 is decomposed
+//!    again by steps 2–5, Λ_b = W_b Λ_b' W_b⁻¹, on its own balanced Λ_b.
+//!    T' = T blockdiag(W_b), Λ' = T'⁻¹ Ab T' is recomputed from Ab. The
+//!    Λ_b that W_b diagonalises differs from the exact T⁻¹ Ab T block by
+//!    the error bound E of its level, so couplings up to |W⁻¹| E |W| in Λ'
+//!    were not resolved by that level either; they form the inherited bound.
+//!    The refinement is kept if it splits a block and cond(T') stays within
+//!    `max_condition_t`.
+//!
+//! [`BlockDiagonal::residual`] and [`BlockDiagonal::condition`] report how
+//! good the result is, and the function returns an error when the condition
+//! exceeds its bound in [`BlockDiagSettings`].
 
 use std::ops::Range;
 
@@ -70,6 +91,12 @@ pub struct BlockDiagSettings {
     /// Greater than 0 (default: 1e-12, chosen here: dropping a coupling ε between blocks
     /// changes e^(Λh) by at most about ε h, that is 1e-12 · |λ| h).
     pub max_coupling: f64,
+    /// Refinement levels below the first decomposition: each block larger
+    /// than 2×2 is block-diagonalised again at its own scale, recursively
+    /// (see the module docs, step 5). 0 gives the single-level
+    /// decomposition of earlier versions. At most 16 (default: 6, chosen
+    /// here: the refined paper meshes use at most 3, `docs/blockdiag.md`).
+    pub levels: usize,
 }
 
 impl Default for BlockDiagSettings {
@@ -78,6 +105,7 @@ impl Default for BlockDiagSettings {
             max_condition: 3.0,
             max_condition_t: 1e6,
             max_coupling: 1e-12,
+            levels: 6,
         }
     }
 }
@@ -106,6 +134,9 @@ impl BlockDiagSettings {
                 "a finite number > 0",
             ));
         }
+        if self.levels > 16 {
+            return Err(ModelError::bad("levels", self.levels, "an integer in 0..=16"));
+        }
         Ok(())
     }
 }
@@ -130,8 +161,10 @@ pub struct BlockDiagonal {
     /// rounding.
     pub condition: f64,
     /// Largest dropped off-block entry of the computed T⁻¹ A T, relative to
-    /// the larger scale (max |entry|) of the two blocks it couples (at most
-    /// [`BlockDiagSettings::max_coupling`]).
+    /// the larger scale (max |entry|) of the two blocks it couples: at most
+    /// [`BlockDiagSettings::max_coupling`], or larger where the entry is below
+    /// its error bound (module docs, step 4; paper rotor 1.4e-12, 128
+    /// elements 3.6e-12, against 5e-16 relative to max |Λ|).
     pub residual: f64,
     /// max|off-block part of T⁻¹ A T| / max|T⁻¹ A T|: the dropped part
     /// relative to the whole spectrum.
@@ -185,7 +218,7 @@ pub fn block_diagonalize_with(a: &DMatrix<f64>, settings: &BlockDiagSettings) ->
     for idx in crate::linear::coupled_blocks(a) {
         let nc = idx.len();
         let ac = DMatrix::from_fn(nc, nc, |i, j| a[(idx[i], idx[j])]);
-        let part = component(&ac, settings)?;
+        let part = component(&ac, settings, 0)?;
         condition = condition.max(part.condition);
         residual = residual.max(part.residual);
         for i in 0..nc {
@@ -244,6 +277,10 @@ struct Component {
     eigenvalues: Vec<Vec<Complex<f64>>>,
     condition: f64,
     residual: f64,
+    /// Entrywise bound of the error of `lambda_full`: the rounding of
+    /// T⁻¹ Ab T and what T inherits from the levels above. Off-block entries
+    /// below it are not resolved couplings and are dropped.
+    floor: DMatrix<f64>,
 }
 
 /// A real eigenvalue (columns `start..start+1`) or a complex pair
@@ -254,7 +291,7 @@ struct Unit {
     lambda: Complex<f64>,
 }
 
-fn component(ac: &DMatrix<f64>, settings: &BlockDiagSettings) -> Result<Component, ModelError> {
+fn component(ac: &DMatrix<f64>, settings: &BlockDiagSettings, depth: usize) -> Result<Component, ModelError> {
     let n = ac.nrows();
     let mut ab = ac.clone();
     let d = balance(&mut ab);
@@ -362,16 +399,49 @@ fn component(ac: &DMatrix<f64>, settings: &BlockDiagSettings) -> Result<Componen
             "block diagonalisation: basis has {c} columns for a {n}×{n} component"
         )));
     }
+    let part = finish(d, t, &ab, &blocks, &eigenvalues, None, settings)?;
+    if depth >= settings.levels {
+        return Ok(part);
+    }
+    refine(part, &ab, settings, depth)
+}
+
+/// T⁻¹ by LU, Λ = T⁻¹ Ab T, the blocks that Λ still couples merged, and
+/// T, T⁻¹, Λ reordered so that each merged group is contiguous. `inherited`
+/// bounds the error that T carries from the level above (see [`refine`]).
+fn finish(
+    d: Vec<f64>,
+    t: DMatrix<f64>,
+    ab: &DMatrix<f64>,
+    blocks: &[Range<usize>],
+    eigenvalues: &[Vec<Complex<f64>>],
+    inherited: Option<DMatrix<f64>>,
+    settings: &BlockDiagSettings,
+) -> Result<Component, ModelError> {
+    let n = t.nrows();
     let t_inv = t
         .clone()
         .lu()
         .try_inverse()
         .ok_or_else(|| ModelError::Numerical("block diagonalisation: singular basis T".into()))?;
-    let lambda_full = &t_inv * &ab * &t;
-    let norm1 = |m: &DMatrix<f64>| m.abs().row_sum().max();
+    let lambda_full = &t_inv * ab * &t;
     let condition = norm1(&t) * norm1(&t_inv);
+    // the rounding bound of each computed entry of T⁻¹ Ab T: |fl(XY) − XY|
+    // ≤ γ_n |X||Y| for each of the two products, γ_n = nε/(1 − nε) (Higham,
+    // Accuracy and Stability, Lemma 3.5); an entry below it is not a
+    // coupling the products can resolve
+    // (with `levels` = 0 no floor: the single-level rule of earlier versions)
+    let gamma = 2.0 * n as f64 * f64::EPSILON / (1.0 - n as f64 * f64::EPSILON);
+    let mut floor = if settings.levels == 0 {
+        DMatrix::zeros(n, n)
+    } else {
+        (t_inv.abs() * ab.abs() * t.abs()) * gamma
+    };
+    if let Some(e) = inherited {
+        floor += e;
+    }
     // merge the blocks that the computed T⁻¹AT still couples
-    let (merged, residual) = merge_coupled(&lambda_full, &blocks, settings.max_coupling);
+    let (merged, residual) = merge_coupled(&lambda_full, &floor, blocks, settings.max_coupling);
     let order: Vec<usize> = merged
         .iter()
         .flat_map(|g| g.iter().flat_map(|&b| blocks[b].clone()))
@@ -379,6 +449,7 @@ fn component(ac: &DMatrix<f64>, settings: &BlockDiagSettings) -> Result<Componen
     let t = DMatrix::from_fn(n, n, |i, j| t[(i, order[j])]);
     let t_inv = DMatrix::from_fn(n, n, |i, j| t_inv[(order[i], j)]);
     let lambda_full = DMatrix::from_fn(n, n, |i, j| lambda_full[(order[i], order[j])]);
+    let floor = DMatrix::from_fn(n, n, |i, j| floor[(order[i], order[j])]);
     let mut new_blocks = Vec::new();
     let mut new_eigenvalues = Vec::new();
     let mut block_of = vec![0; n];
@@ -400,14 +471,94 @@ fn component(ac: &DMatrix<f64>, settings: &BlockDiagSettings) -> Result<Componen
         eigenvalues: new_eigenvalues,
         condition,
         residual,
+        floor,
     })
 }
 
+/// 1-norm of a matrix.
+fn norm1(m: &DMatrix<f64>) -> f64 {
+    m.abs().row_sum().max()
+}
+
+/// The next level: every block of `part` larger than 2×2 is decomposed
+/// again, on its own Λ_b (balanced and at its own scale, where the gaps of a
+/// cluster relative to ‖Λ_b‖ are far larger than relative to ‖Ab‖, so that
+/// the eigensolver resolves eigenvectors it could not resolve in Ab), with
+/// the same bounds and recursively. With Λ_b = W_b Λ_b' W_b⁻¹ the basis is
+/// T' = T blockdiag(W_b); Λ' = T'⁻¹ Ab T' is recomputed from Ab (not
+/// composed), and blocks it still couples above `max_coupling` are merged
+/// back. The refinement is kept only if it splits a block and cond₁(T')
+/// stays within `max_condition_t`; otherwise `part` is returned unchanged.
+fn refine(
+    part: Component,
+    ab: &DMatrix<f64>,
+    settings: &BlockDiagSettings,
+    depth: usize,
+) -> Result<Component, ModelError> {
+    let n = part.t.nrows();
+    let mut w = DMatrix::<f64>::zeros(n, n);
+    let mut w_inv = DMatrix::<f64>::zeros(n, n);
+    let mut own = DMatrix::<f64>::zeros(n, n);
+    let mut blocks = Vec::new();
+    let mut eigenvalues = Vec::new();
+    let mut split = false;
+    for (r, ev) in part.blocks.iter().zip(&part.eigenvalues) {
+        let nb = r.len();
+        let sub = if nb > 2 {
+            let lb = part.lambda_full.view((r.start, r.start), (nb, nb)).into_owned();
+            // a block the eigensolver or the bounds refuse stays as it is
+            component(&lb, settings, depth + 1).ok().filter(|c| c.blocks.len() > 1)
+        } else {
+            None
+        };
+        match sub {
+            Some(c) => {
+                split = true;
+                // Λ_b = D_c T_c Λ_c T_c⁻¹ D_c⁻¹
+                let wb = DMatrix::from_fn(nb, nb, |i, j| c.d[i] * c.t[(i, j)]);
+                let wb_inv = DMatrix::from_fn(nb, nb, |i, j| c.t_inv[(i, j)] / c.d[j]);
+                w.view_mut((r.start, r.start), (nb, nb)).copy_from(&wb);
+                w_inv.view_mut((r.start, r.start), (nb, nb)).copy_from(&wb_inv);
+                own.view_mut((r.start, r.start), (nb, nb)).copy_from(&c.floor);
+                for (cb, cev) in c.blocks.iter().zip(c.eigenvalues) {
+                    blocks.push(cb.start + r.start..cb.end + r.start);
+                    eigenvalues.push(cev);
+                }
+            }
+            None => {
+                w.view_mut((r.start, r.start), (nb, nb)).fill_with_identity();
+                w_inv.view_mut((r.start, r.start), (nb, nb)).fill_with_identity();
+                blocks.push(r.clone());
+                eigenvalues.push(ev.clone());
+            }
+        }
+    }
+    if !split {
+        return Ok(part);
+    }
+    // W was computed from the Λ of this level, which differs from the exact
+    // T⁻¹ Ab T by up to `part.floor`: in the new basis that error is bounded
+    // by |W⁻¹| floor |W|, plus the error of W as a diagonaliser of Λ_b (the
+    // sub-level's own floor). Entries of T'⁻¹ Ab T' below it are couplings
+    // that this level's Λ could not resolve either, and are dropped.
+    let inherited = w_inv.abs() * &part.floor * w.abs() + own;
+    let t = &part.t * w;
+    let refined = finish(part.d.clone(), t, ab, &blocks, &eigenvalues, Some(inherited), settings)?;
+    let accepted = refined.blocks.len() > part.blocks.len() && refined.condition <= settings.max_condition_t;
+    Ok(if accepted { refined } else { part })
+}
+
 /// Groups of blocks (connected by off-block entries above `tol` relative to
-/// the larger scale of the two blocks), each group in increasing order and
+/// the larger scale of the two blocks and above their rounding bound
+/// `floor`), each group in increasing order and
 /// the groups ordered by their first block; and the largest relative
 /// off-block entry left between groups.
-fn merge_coupled(lam: &DMatrix<f64>, blocks: &[Range<usize>], tol: f64) -> (Vec<Vec<usize>>, f64) {
+fn merge_coupled(
+    lam: &DMatrix<f64>,
+    floor: &DMatrix<f64>,
+    blocks: &[Range<usize>],
+    tol: f64,
+) -> (Vec<Vec<usize>>, f64) {
     let n = lam.nrows();
     let mut block_of = vec![0; n];
     for (b, r) in blocks.iter().enumerate() {
@@ -445,7 +596,7 @@ fn merge_coupled(lam: &DMatrix<f64>, blocks: &[Range<usize>], tol: f64) -> (Vec<
     };
     for i in 0..n {
         for j in 0..n {
-            if block_of[i] != block_of[j] && rel(i, j) > tol {
+            if block_of[i] != block_of[j] && rel(i, j) > tol && lam[(i, j)].abs() > floor[(i, j)] {
                 let (ri, rj) = (root(&mut parent, block_of[i]), root(&mut parent, block_of[j]));
                 if ri != rj {
                     parent[ri.max(rj)] = ri.min(rj);
@@ -642,15 +793,20 @@ mod tests {
         assert!(phi_err < tol_phi, "T⁻¹ Φ T − blockdiag(e^(Λ_b h)): {phi_err:e}");
     }
 
-    /// The paper rotor's 72×72 A: two planes, one 14×14 block per plane
-    /// that holds the ill-conditioned part of the spectrum (among them the
-    /// slow overdamped roots near −1/α = −500 1/s), cond(T) about 61.
+    /// The paper rotor's 72×72 A, one level (`levels` = 0, the
+    /// decomposition of earlier versions): two planes, one 14×14 block per
+    /// plane that holds the ill-conditioned part of the spectrum, among it
+    /// the slow overdamped roots near −1/α = −500 1/s, cond(T) about 61.
     /// Measured: T⁻¹AT − Λ 6e-16 of max|Λ|, Φ 4e-14 (asserted with margin).
     #[test]
-    fn paper_rotor() {
+    fn paper_rotor_one_level() {
         let rotor = Rotor::new(presets::paper()).unwrap();
         let a = rotor.state_matrix();
-        let bd = block_diagonalize(a).unwrap();
+        let settings = BlockDiagSettings {
+            levels: 0,
+            ..Default::default()
+        };
+        let bd = block_diagonalize_with(a, &settings).unwrap();
         check(a, &bd, 1e-5, 1e-14, 1e-12);
         assert!(bd.condition < 200.0, "cond(T) {}", bd.condition);
         assert!(bd.residual <= 1e-12);
@@ -658,18 +814,45 @@ mod tests {
         sizes.sort_unstable();
         assert_eq!(sizes.iter().sum::<usize>(), 72);
         assert_eq!(sizes.last(), Some(&14), "{sizes:?}");
-        // the dense blocks hold the nearly parallel slow roots near −1/α
+        // the dense blocks hold the slow roots near −1/α
         let big: Vec<_> = bd.eigenvalues.iter().filter(|e| e.len() == 14).collect();
         assert_eq!(big.len(), 2);
         for ev in big {
-            assert!(
-                ev.iter()
-                    .filter(|l| l.im == 0.0 && l.re > -528.0 && l.re < -500.0)
-                    .count()
-                    >= 4,
-                "{ev:?}"
-            );
+            assert!(slow_roots(ev, -528.0) >= 4, "{ev:?}");
         }
+    }
+
+    /// Real eigenvalues in (lo, −500): slow overdamped roots.
+    fn slow_roots(ev: &[Complex<f64>], lo: f64) -> usize {
+        ev.iter().filter(|l| l.im == 0.0 && l.re > lo && l.re < -500.0).count()
+    }
+
+    /// The paper rotor with the refinement (default): the 14×14 block of
+    /// each plane splits; its slow roots nearest −1/α become 1×1 blocks, and
+    /// what stays dense is the nearly defective part (9 and 10 states, real
+    /// parts −3.0e4 … −514, pairs up to 3.8e3 i). Measured: cond(T) 137,
+    /// T⁻¹AT − Λ 5e-16 of max|Λ|, Φ 7e-14, residual 1.4e-12 (above
+    /// `max_coupling` only where the entry is below its error bound).
+    #[test]
+    fn paper_rotor() {
+        let rotor = Rotor::new(presets::paper()).unwrap();
+        let a = rotor.state_matrix();
+        let bd = block_diagonalize(a).unwrap();
+        check(a, &bd, 1e-5, 1e-14, 1e-12);
+        assert!(bd.condition < 300.0, "cond(T) {}", bd.condition);
+        assert!(bd.residual_global <= 1e-15, "{}", bd.residual_global);
+        let mut sizes = bd.block_sizes();
+        sizes.sort_unstable();
+        assert_eq!(sizes.iter().sum::<usize>(), 72);
+        assert_eq!(&sizes[sizes.len() - 2..], &[9, 10], "{sizes:?}");
+        // the roots closest to −1/α (the crowded ones) are all 1×1 now; the
+        // slow roots of the two lowest overdamped modes (−527, −514) stay in
+        // the dense blocks with the nearly defective pairs
+        for ev in bd.eigenvalues.iter().filter(|e| e.len() > 2) {
+            assert_eq!(slow_roots(ev, -510.0), 0, "{ev:?}");
+        }
+        let ones = bd.eigenvalues.iter().filter(|e| e.len() == 1);
+        assert!(ones.map(|e| slow_roots(e, -510.0)).sum::<usize>() >= 8);
     }
 
     /// A refined mesh, 16 elements (136 states). Measured: 1.2e-15 and
