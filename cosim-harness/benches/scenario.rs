@@ -11,7 +11,12 @@
 //!   1 ms predict + update per step): the issue's "truth in the FMU, plus
 //!   the EKF, plus FMI overhead";
 //! - `scenario_paper_forward_5s/fmu_both_estimators`: the built-in
-//!   scenario as shipped, with its `paper` and `stabilised` estimators.
+//!   scenario as shipped, with its `paper` and `stabilised` estimators;
+//! - `scenario_paper_forward_5s/fmu_paper_ekf_modal` and
+//!   `…/fmu_both_estimators_modal`: the same two with
+//!   `coordinates = "modal"` in every estimator's settings (back end
+//!   `ekf::ModalBackend`; the estimates agree with the physical ones to
+//!   1e-6, `tests/harness_modal.rs`).
 //!
 //! Each iteration simulates 5 s, so "× real time" is 5 s / median. The FMU
 //! is packed once, outside the timing (rotorsim packs it at start-up).
@@ -24,11 +29,17 @@ use std::time::Duration;
 use cosim_harness::{Outcome, Plan, PlanOptions, RunOptions, Scenario, builtin};
 use criterion::{Criterion, criterion_group, criterion_main};
 
-/// The built-in `paper-forward` with only the estimators named in `keep`.
-fn paper_forward(keep: &[&str]) -> Scenario {
+/// The built-in `paper-forward` with only the estimators named in `keep`,
+/// in modal coordinates if `modal`.
+fn paper_forward(keep: &[&str], modal: bool) -> Scenario {
     let mut s = builtin::scenario("paper-forward").expect("a built-in scenario");
     s.file.estimators.retain(|e| keep.contains(&e.name.as_str()));
     assert_eq!(s.file.estimators.len(), keep.len(), "paper-forward has {keep:?}");
+    if modal {
+        for e in &mut s.file.estimators {
+            e.settings.insert("coordinates".into(), "modal".into());
+        }
+    }
     s
 }
 
@@ -43,12 +54,14 @@ fn scenario(c: &mut Criterion) {
     g.warm_up_time(Duration::from_millis(100))
         .measurement_time(Duration::from_secs(5))
         .sample_size(10);
-    for (id, keep) in [
-        ("fmu_only", &[][..]),
-        ("fmu_paper_ekf", &["paper"][..]),
-        ("fmu_both_estimators", &["paper", "stabilised"][..]),
+    for (id, keep, modal) in [
+        ("fmu_only", &[][..], false),
+        ("fmu_paper_ekf", &["paper"][..], false),
+        ("fmu_both_estimators", &["paper", "stabilised"][..], false),
+        ("fmu_paper_ekf_modal", &["paper"][..], true),
+        ("fmu_both_estimators_modal", &["paper", "stabilised"][..], true),
     ] {
-        let s = paper_forward(keep);
+        let s = paper_forward(keep, modal);
         let dir = out.path().join(id);
         g.bench_function(id, |b| {
             b.iter(|| {
@@ -65,6 +78,8 @@ fn scenario(c: &mut Criterion) {
                     .expect("the run writes its results");
                 assert_eq!(summary.outcome, Outcome::Completed);
                 assert_eq!(summary.steps_done, 5000);
+                let backend = if modal { "modal" } else { "structured-faer" };
+                assert!(summary.estimators.values().all(|e| e.backend == backend));
                 black_box(summary.max_contact_force_n)
             })
         });

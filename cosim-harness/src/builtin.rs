@@ -12,8 +12,10 @@
 //!
 //! - `builtin:RotorContact`: this workspace's rotor FMU. [`rotor_fmu`]
 //!   takes, in this order, an explicit path (`rotorsim --rotor-fmu`), the
-//!   environment variable `ROTORSIM_ROTOR_FMU`, or packs a fresh FMU with
-//!   `fmu_export::write_fmu` from the `libfmu_export.so` that Cargo builds
+//!   environment variable `ROTORSIM_ROTOR_FMU`, or the FMU packed with
+//!   `fmu_export::cached_fmu` (the pack cache of [`crate::cache`], keyed by
+//!   the library's bytes; `fmu_export::write_fmu` into a temporary folder
+//!   when the cache is off) from the `libfmu_export.so` that Cargo builds
 //!   next to the running binary (`target/<profile>/deps/`, because
 //!   `cosim-harness` depends on `fmu-export`, whose crate types include
 //!   `cdylib`). So `cargo run -p cosim-harness --bin rotorsim` works on a
@@ -121,8 +123,9 @@ pub fn library_candidates() -> Vec<PathBuf> {
     v
 }
 
-/// The rotor FMU: `explicit`, else `$ROTORSIM_ROTOR_FMU`, else freshly
-/// packed from the library next to the running binary.
+/// The rotor FMU: `explicit`, else `$ROTORSIM_ROTOR_FMU`, else packed
+/// from the library next to the running binary (from the pack cache if it
+/// is on: the path is then in the cache; copy the file before changing it).
 pub fn rotor_fmu(explicit: Option<&Path>) -> Result<ProvidedFmu, HarnessError> {
     if let Some(p) = explicit {
         return Ok(ProvidedFmu::file(
@@ -152,6 +155,12 @@ pub fn rotor_fmu(explicit: Option<&Path>) -> Result<ProvidedFmu, HarnessError> {
             ),
         });
     };
+    // From the pack cache (crate::cache) if it is on and works.
+    if let Some(root) = crate::cache::root()
+        && let Ok(c) = fmu_export::cached_fmu(lib, &root.join("fmu"))
+    {
+        return Ok(ProvidedFmu::file(c.path, format!("packed from {}", lib.display())));
+    }
     let dir = tempfile::Builder::new()
         .prefix("rotorsim-pack-")
         .tempdir()

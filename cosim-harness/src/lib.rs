@@ -6,6 +6,7 @@
 
 pub mod analysis;
 pub mod builtin;
+pub mod cache;
 mod error;
 pub mod estimator;
 pub mod fmu;

@@ -163,12 +163,18 @@ impl Plan {
                 if let Some(hit) = builtins.get(&spec.file) {
                     hit.clone()
                 } else {
-                    let p = if spec.file == "builtin:RotorContact" {
-                        builtin::rotor_fmu(options.rotor_fmu.as_deref())?
+                    // The rotor FMU is loaded run after run: from the
+                    // unpack cache. PDController is built afresh each time.
+                    let (p, fmu) = if spec.file == "builtin:RotorContact" {
+                        let p = builtin::rotor_fmu(options.rotor_fmu.as_deref())?;
+                        let fmu = Fmu::load_cached(&p.path)?;
+                        (p, fmu)
                     } else {
-                        builtin::pd_controller_fmu()?
+                        let p = builtin::pd_controller_fmu()?;
+                        let fmu = Fmu::load(&p.path)?;
+                        (p, fmu)
                     };
-                    let fmu = Arc::new(Fmu::load(&p.path)?);
+                    let fmu = Arc::new(fmu);
                     let entry = (fmu, format!("{} ({})", spec.file, p.origin));
                     provided.push(p);
                     builtins.insert(spec.file.clone(), entry.clone());

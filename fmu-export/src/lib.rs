@@ -12,7 +12,9 @@ mod state_bytes;
 mod variables;
 
 pub use instance::{COMMUNICATION_POINT_TOLERANCE, MAX_INTERNAL_STEPS_PER_DO_STEP, STOP_TIME_TOLERANCE};
-pub use pack::{PackError, documentation_files, write_fmu};
+pub use pack::{
+    CACHE_GRACE, CACHE_KEEP, CachedFmu, PACKER_VERSION, PackError, cached_fmu, documentation_files, pack_key, write_fmu,
+};
 pub use rotor::rotor_settings;
 pub use simulator::{ParamError, Values};
 pub use state_bytes::{DecodeError, FORMAT_VERSION};

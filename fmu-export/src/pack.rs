@@ -4,9 +4,22 @@
 //!
 //! Entries carry the fixed zip timestamp 1980-01-01, so that packing the
 //! same library twice gives the same bytes.
+//!
+//! [`cached_fmu`] keeps packed FMUs in a cache folder, keyed by
+//! [`pack_key`]: the SHA-256 of the packer's inputs (the library's bytes,
+//! `modelDescription.xml`, the documentation and [`PACKER_VERSION`]). An
+//! entry is `<cache>/RotorContact-<key>.fmu` with the SHA-256 of its own
+//! bytes beside it in `….fmu.sha256`; both are written under temporary
+//! names and renamed into place, so a concurrent reader sees a complete
+//! file or none, and an entry whose bytes do not match their digest
+//! (truncated, corrupted, half-replaced) is packed again.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, SystemTime};
+
+use sha2::{Digest, Sha256};
 
 use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, DateTime, ZipWriter};
@@ -71,21 +84,16 @@ pub fn documentation_files() -> Vec<(String, String)> {
 /// The deflate level of the shared library in the archive (1 = fastest).
 const PACK_LEVEL: i64 = 1;
 
+/// The packer's version, part of [`pack_key`]: bumped whenever
+/// [`write_fmu`] writes other bytes for the same library and model
+/// description (entry order, compression, timestamps, documentation
+/// layout), so that a cache never serves the output of an older packer.
+pub const PACKER_VERSION: u32 = 1;
+
 /// Writes the FMU to `out` from the shared library at `library`, and
 /// returns `out`.
 pub fn write_fmu(library: &Path, out: &Path) -> Result<PathBuf, PackError> {
-    let md = model_description();
-    md.validate()?;
-    if !library.is_file() {
-        return Err(PackError::MissingLibrary {
-            path: library.to_owned(),
-        });
-    }
-    let io = |path: &Path| {
-        let path = path.to_owned();
-        move |source| PackError::Io { path, source }
-    };
-    let so = std::fs::read(library).map_err(io(library))?;
+    let so = read_library(library)?;
     if let Some(dir) = out.parent()
         && !dir.as_os_str().is_empty()
     {
@@ -94,32 +102,312 @@ pub fn write_fmu(library: &Path, out: &Path) -> Result<PathBuf, PackError> {
     // Write to a temporary name and rename, so that a failed pack never
     // leaves a truncated .fmu behind.
     let tmp = out.with_extension("fmu.partial");
-    let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-    let mut zip = ZipWriter::new(file);
+    pack_to(&so, &tmp)?;
+    std::fs::rename(&tmp, out).map_err(io(out))?;
+    Ok(out.to_owned())
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PackError + use<> {
+    let path = path.to_owned();
+    move |source| PackError::Io { path, source }
+}
+
+/// The library's bytes, after checking the model description.
+fn read_library(library: &Path) -> Result<Vec<u8>, PackError> {
+    model_description().validate()?;
+    if !library.is_file() {
+        return Err(PackError::MissingLibrary {
+            path: library.to_owned(),
+        });
+    }
+    std::fs::read(library).map_err(io(library))
+}
+
+/// The files of the archive in order: (path inside the FMU, bytes, whether
+/// it is the library).
+fn entries(so: Vec<u8>) -> Vec<(String, Vec<u8>, bool)> {
+    let mut v = vec![
+        (
+            "modelDescription.xml".to_owned(),
+            model_description().to_xml().into_bytes(),
+            false,
+        ),
+        (format!("binaries/linux64/{MODEL_IDENTIFIER}.so"), so, true),
+    ];
+    for (path, text) in documentation_files() {
+        v.push((path, text.into_bytes(), false));
+    }
+    v
+}
+
+/// Packs the archive of library bytes `so` into the file `path`.
+fn pack_to(so: &[u8], path: &Path) -> Result<(), PackError> {
+    let file = std::fs::File::create(path).map_err(io(path))?;
+    let mut zip = ZipWriter::new(std::io::BufWriter::with_capacity(1 << 20, file));
     let options = SimpleFileOptions::default()
         .compression_method(CompressionMethod::Deflated)
         .last_modified_time(DateTime::default())
         .unix_permissions(0o644);
-    let mut entries = vec![
-        ("modelDescription.xml".to_owned(), md.to_xml().into_bytes(), options),
-        (
-            format!("binaries/linux64/{MODEL_IDENTIFIER}.so"),
-            so,
-            // Deflate level 1 for the library (some 20 MB with its line
-            // tables): `rotorsim run` packs the FMU at every start, and the
-            // default level 6 took about 1 s of it (issue 8); level 1 is
-            // several times faster for an archive a little larger.
-            options.unix_permissions(0o755).compression_level(Some(PACK_LEVEL)),
-        ),
-    ];
-    for (path, text) in documentation_files() {
-        entries.push((path, text.into_bytes(), options));
+    // Deflate level 1 for the library (some 20 MB with its line tables):
+    // packing at the default level 6 took about 1 s (issue 8); level 1 is
+    // several times faster for an archive a little larger.
+    let library_options = options.unix_permissions(0o755).compression_level(Some(PACK_LEVEL));
+    for (name, bytes, is_library) in entries(so.to_vec()) {
+        zip.start_file(name, if is_library { library_options } else { options })?;
+        zip.write_all(&bytes).map_err(io(path))?;
     }
-    for (name, bytes, opts) in entries {
-        zip.start_file(name, opts)?;
-        zip.write_all(&bytes).map_err(io(&tmp))?;
+    zip.finish()?.flush().map_err(io(path))?;
+    Ok(())
+}
+
+/// The cache key of packing library bytes `so`: SHA-256, in lower-case
+/// hex, of [`PACKER_VERSION`] and every file of the archive (path, length,
+/// bytes: `modelDescription.xml`, the library, the documentation).
+pub fn pack_key(so: &[u8]) -> String {
+    let mut h = Sha256::new();
+    h.update(b"RotorContact.fmu packer\0");
+    h.update(PACKER_VERSION.to_le_bytes());
+    for (name, bytes, is_library) in entries(Vec::new()) {
+        let bytes = if is_library { so } else { &bytes[..] };
+        h.update((name.len() as u64).to_le_bytes());
+        h.update(name.as_bytes());
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
     }
-    zip.finish()?;
-    std::fs::rename(&tmp, out).map_err(io(out))?;
-    Ok(out.to_owned())
+    hex(&h.finalize())
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// A packed FMU in the cache ([`cached_fmu`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CachedFmu {
+    /// The `.fmu` in the cache folder. Read it, do not change it (copy it
+    /// first); it may be replaced by an identical file at any time.
+    pub path: PathBuf,
+    /// [`pack_key`] of the inputs.
+    pub key: String,
+    /// Whether this call packed it (no entry, or one that failed its
+    /// digest check); `false`: a verified entry was reused.
+    pub packed: bool,
+}
+
+/// Entries of the cache kept by [`cached_fmu`] when it adds one: the most
+/// recently used ones; older ones go unless used within [`CACHE_GRACE`].
+pub const CACHE_KEEP: usize = 3;
+/// Entries used this recently are never removed: a concurrent process may
+/// be between checking an entry and reading it (a process that has loaded
+/// a library keeps it when its file is removed).
+pub const CACHE_GRACE: Duration = Duration::from_secs(60);
+
+/// The FMU of the library at `library`, from the cache folder `cache_dir`
+/// (created if needed) or packed into it (see the module docs). Costs one
+/// SHA-256 of the library and one of the cached archive when the entry is
+/// reused.
+pub fn cached_fmu(library: &Path, cache_dir: &Path) -> Result<CachedFmu, PackError> {
+    let so = read_library(library)?;
+    let key = pack_key(&so);
+    std::fs::create_dir_all(cache_dir).map_err(io(cache_dir))?;
+    let name = format!("{MODEL_IDENTIFIER}-{key}.fmu");
+    let path = cache_dir.join(&name);
+    let sidecar = cache_dir.join(format!("{name}.sha256"));
+    if verify(&path, &sidecar) {
+        // Mark it used (for the pruning); failing to is harmless.
+        if let Ok(f) = std::fs::File::options().write(true).open(&sidecar) {
+            let _ = f.set_modified(SystemTime::now());
+        }
+        return Ok(CachedFmu {
+            path,
+            key,
+            packed: false,
+        });
+    }
+    let tmp = unique_partial(cache_dir, &name);
+    let result = pack_to(&so, &tmp).and_then(|()| {
+        let digest = hex(&Sha256::digest(std::fs::read(&tmp).map_err(io(&tmp))?));
+        std::fs::rename(&tmp, &path).map_err(io(&path))?;
+        let tmp_sum = unique_partial(cache_dir, &format!("{name}.sha256"));
+        std::fs::write(&tmp_sum, format!("{digest}\n")).map_err(io(&tmp_sum))?;
+        std::fs::rename(&tmp_sum, &sidecar).map_err(io(&sidecar))
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result?;
+    prune(cache_dir, &name);
+    Ok(CachedFmu {
+        path,
+        key,
+        packed: true,
+    })
+}
+
+/// Whether the file at `path` exists and its SHA-256 is the one in
+/// `sidecar`.
+fn verify(path: &Path, sidecar: &Path) -> bool {
+    let Ok(expected) = std::fs::read_to_string(sidecar) else {
+        return false;
+    };
+    let Ok(bytes) = std::fs::read(path) else {
+        return false;
+    };
+    hex(&Sha256::digest(&bytes)) == expected.trim()
+}
+
+/// A temporary name in `dir` for writing `name`, unique across processes
+/// and threads (`.name.<pid>.<n>.partial`).
+fn unique_partial(dir: &Path, name: &str) -> PathBuf {
+    static N: AtomicU64 = AtomicU64::new(0);
+    let n = N.fetch_add(1, Ordering::Relaxed);
+    dir.join(format!(".{name}.{}.{n}.partial", std::process::id()))
+}
+
+/// Removes cache entries beyond the [`CACHE_KEEP`] most recently used
+/// (`keep` always stays), except those used within [`CACHE_GRACE`], and
+/// temporary files older than that.
+fn prune(dir: &Path, keep: &str) {
+    let Ok(list) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let now = SystemTime::now();
+    let age = |m: &std::fs::Metadata| m.modified().ok().and_then(|t| now.duration_since(t).ok());
+    let mut entries = Vec::new();
+    for e in list.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Ok(meta) = e.metadata() else { continue };
+        if name.starts_with('.') && name.ends_with(".partial") {
+            if age(&meta).is_some_and(|a| a > CACHE_GRACE) {
+                let _ = std::fs::remove_file(e.path());
+            }
+            continue;
+        }
+        if name.starts_with(&format!("{MODEL_IDENTIFIER}-")) && name.ends_with(".fmu") && name != keep {
+            let sidecar = dir.join(format!("{name}.sha256"));
+            let used = std::fs::metadata(&sidecar).unwrap_or(meta);
+            entries.push((age(&used).unwrap_or_default(), name));
+        }
+    }
+    entries.sort();
+    for (a, name) in entries.into_iter().skip(CACHE_KEEP - 1) {
+        if a > CACHE_GRACE {
+            let _ = std::fs::remove_file(dir.join(format!("{name}.sha256")));
+            let _ = std::fs::remove_file(dir.join(&name));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stand-in library: the packer does not look inside it.
+    fn library(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    }
+
+    #[test]
+    fn the_cache_reuses_verified_entries_and_repacks_changed_or_damaged_ones() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cache = tmp.path().join("cache");
+        let lib = library(tmp.path(), "a.so", &[7u8; 50_000]);
+        let direct = write_fmu(&lib, &tmp.path().join("direct.fmu")).unwrap();
+        let reference = std::fs::read(&direct).unwrap();
+
+        let first = cached_fmu(&lib, &cache).unwrap();
+        assert!(first.packed);
+        assert_eq!(first.key, pack_key(&std::fs::read(&lib).unwrap()));
+        assert_eq!(
+            std::fs::read(&first.path).unwrap(),
+            reference,
+            "the cache holds write_fmu's bytes"
+        );
+        let again = cached_fmu(&lib, &cache).unwrap();
+        assert_eq!(
+            (again.packed, &again.path),
+            (false, &first.path),
+            "a verified entry is reused"
+        );
+
+        // Another library: another key, another entry; the first stays.
+        let other = library(tmp.path(), "b.so", &[8u8; 50_000]);
+        let second = cached_fmu(&other, &cache).unwrap();
+        assert!(second.packed);
+        assert_ne!(second.key, first.key);
+        assert!(first.path.is_file());
+
+        // Truncated, corrupted (same length, one byte flipped), digest
+        // missing: each is detected and packed again, to the same bytes.
+        let damage: [&dyn Fn(&Path); 3] = [
+            &|p| std::fs::write(p, &reference[..reference.len() / 2]).unwrap(),
+            &|p| {
+                let mut b = reference.clone();
+                b[reference.len() / 3] ^= 0x20;
+                std::fs::write(p, b).unwrap()
+            },
+            &|p| std::fs::remove_file(p.with_extension("fmu.sha256")).unwrap(),
+        ];
+        for (i, d) in damage.iter().enumerate() {
+            d(&first.path);
+            let r = cached_fmu(&lib, &cache).unwrap();
+            assert!(r.packed, "damage {i} detected");
+            assert_eq!(r.path, first.path);
+            assert_eq!(std::fs::read(&r.path).unwrap(), reference, "damage {i} repaired");
+            assert!(!cached_fmu(&lib, &cache).unwrap().packed);
+        }
+        let left: Vec<String> = std::fs::read_dir(&cache)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".partial"))
+            .collect();
+        assert!(left.is_empty(), "no temporary files left: {left:?}");
+    }
+
+    #[test]
+    fn the_key_covers_the_library_bytes_and_nothing_else_varies() {
+        let a = pack_key(b"library one");
+        assert_eq!(a, pack_key(b"library one"));
+        assert_ne!(a, pack_key(b"library two"));
+        assert_ne!(a, pack_key(b"library one "));
+        assert_eq!(a.len(), 64);
+    }
+
+    #[test]
+    fn old_entries_beyond_the_kept_ones_are_pruned() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cache = tmp.path().join("cache");
+        let old = SystemTime::now() - 2 * CACHE_GRACE;
+        let mut paths = Vec::new();
+        for i in 0..CACHE_KEEP + 2 {
+            let lib = library(tmp.path(), &format!("{i}.so"), &[i as u8; 1000]);
+            let e = cached_fmu(&lib, &cache).unwrap();
+            // Entries 0 and 1 unused for longer than the grace period, the
+            // others in use.
+            if i < 2 {
+                let s = e.path.with_extension("fmu.sha256");
+                std::fs::File::options()
+                    .write(true)
+                    .open(&s)
+                    .unwrap()
+                    .set_modified(old)
+                    .unwrap();
+            }
+            paths.push(e.path);
+        }
+        let alive: Vec<bool> = paths.iter().map(|p| p.is_file()).collect();
+        // Adding entry 4 leaves 0 beyond the CACHE_KEEP most recent, adding
+        // 5 leaves 1; both are past the grace period and go. The recent
+        // ones stay even beyond CACHE_KEEP (see the next check).
+        assert_eq!(alive.iter().filter(|a| **a).count(), CACHE_KEEP + 2 - 2, "{alive:?}");
+        assert!(!alive[0] && !alive[1], "{alive:?}");
+        let lib = library(tmp.path(), "last.so", b"last");
+        cached_fmu(&lib, &cache).unwrap();
+        assert!(
+            paths[2..].iter().all(|p| p.is_file()),
+            "entries used within the grace period stay"
+        );
+    }
 }

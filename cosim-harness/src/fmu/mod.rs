@@ -1,6 +1,8 @@
 //! Importing FMI 2.0 Co-Simulation FMUs through the `fmi` crate 0.8.
 //!
-//! [`Fmu::load`] unpacks the archive into a temporary folder, reads the
+//! [`Fmu::load`] unpacks the archive into a temporary folder
+//! ([`Fmu::load_cached`]: links its verified entry in the unpack cache,
+//! [`crate::cache`]), reads the
 //! model description (with a tolerant reader, see [`description`]), checks
 //! that there is a Co-Simulation interface and a linux64 binary, loads
 //! libpython first if the FMU was made by pythonfmu ([`python`]), and hands
@@ -55,6 +57,18 @@ impl std::fmt::Debug for Fmu {
 impl Fmu {
     /// Unpacks and checks the FMU at `path` (see the module docs).
     pub fn load(path: &Path) -> Result<Fmu, HarnessError> {
+        Self::load_from(path, false)
+    }
+
+    /// As [`Fmu::load`], from the unpack cache ([`crate::cache`]) if it is
+    /// on: for an FMU loaded run after run (the harness uses it for
+    /// `builtin:RotorContact`, however provided), not for one-off FMUs,
+    /// which would only fill the cache.
+    pub fn load_cached(path: &Path) -> Result<Fmu, HarnessError> {
+        Self::load_from(path, true)
+    }
+
+    fn load_from(path: &Path, use_cache: bool) -> Result<Fmu, HarnessError> {
         let path = path.to_owned();
         if !path.is_file() {
             return Err(HarnessError::MissingFmu { path });
@@ -77,14 +91,26 @@ impl Fmu {
                 found: listing(names.iter().map(String::as_str)),
             });
         }
-        let dir = tempfile::Builder::new()
-            .prefix("rotorsim-fmu-")
-            .tempdir()
-            .map_err(HarnessError::io(std::env::temp_dir()))?;
-        zip.extract(dir.path()).map_err(|e| HarnessError::NotAZip {
-            path: path.clone(),
-            reason: format!("cannot unpack it: {e}"),
-        })?;
+        // From the unpack cache (crate::cache) if it is on and works, else
+        // into a fresh temporary folder.
+        let cached = use_cache.then(crate::cache::root).flatten().and_then(|r| {
+            let entry = crate::cache::unpacked(&mut zip, &r.join("unpacked")).ok()?;
+            Some((entry.link().ok()?, entry.py_initialize))
+        });
+        let (dir, py_initialize) = match cached {
+            Some((dir, py)) => (dir, Some(py)),
+            None => {
+                let dir = tempfile::Builder::new()
+                    .prefix("rotorsim-fmu-")
+                    .tempdir()
+                    .map_err(HarnessError::io(std::env::temp_dir()))?;
+                zip.extract(dir.path()).map_err(|e| HarnessError::NotAZip {
+                    path: path.clone(),
+                    reason: format!("cannot unpack it: {e}"),
+                })?;
+                (dir, None)
+            }
+        };
         let md_path = dir.path().join("modelDescription.xml");
         let bytes = std::fs::read(&md_path).map_err(HarnessError::io(&md_path))?;
         let xml = String::from_utf8(bytes).map_err(|e| HarnessError::BadModelDescription {
@@ -114,7 +140,11 @@ impl Fmu {
                 found: listing(names.iter().map(String::as_str).filter(|n| n.starts_with("binaries/"))),
             });
         }
-        if python::needs_libpython(description.generation_tool.as_deref(), dir.path()) {
+        let needs_libpython = match py_initialize {
+            Some(py) => py || python::made_by_pythonfmu(description.generation_tool.as_deref()),
+            None => python::needs_libpython(description.generation_tool.as_deref(), dir.path()),
+        };
+        if needs_libpython {
             python::ensure_libpython().map_err(|reason| HarnessError::Python {
                 path: path.clone(),
                 reason,

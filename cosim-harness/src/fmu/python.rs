@@ -47,9 +47,18 @@ pub fn set_python(interpreter: impl Into<PathBuf>) {
 /// own binary, or one nested under `resources/`, as in a container FMU that
 /// holds a pythonfmu FMU) names `Py_Initialize`.
 pub fn needs_libpython(generation_tool: Option<&str>, unpacked: &Path) -> bool {
-    if generation_tool.is_some_and(|t| t.to_ascii_lowercase().contains("pythonfmu")) {
-        return true;
-    }
+    made_by_pythonfmu(generation_tool) || names_py_initialize(unpacked)
+}
+
+/// Whether the generation tool is pythonfmu.
+pub fn made_by_pythonfmu(generation_tool: Option<&str>) -> bool {
+    generation_tool.is_some_and(|t| t.to_ascii_lowercase().contains("pythonfmu"))
+}
+
+/// Whether one of the shared libraries under `unpacked` (at most 8 levels
+/// deep) names `Py_Initialize`. Reads every one of them: the unpack cache
+/// ([`crate::cache`]) keeps the answer.
+pub fn names_py_initialize(unpacked: &Path) -> bool {
     shared_libraries(unpacked, 0)
         .iter()
         .any(|lib| match std::fs::read(lib) {
