@@ -381,18 +381,13 @@ fn component(ac: &DMatrix<f64>, settings: &BlockDiagSettings, depth: usize) -> R
         eigenvalues.push(ev_of(u));
         c += r.ncols();
     }
-    let groups = match group_basis {
-        None => Vec::new(),
-        Some(r) if settings.levels == 0 => vec![(in_group.clone(), r)],
-        Some(r) => split_by_scale(&ur, &ul, &units, in_group.clone(), r, settings)?,
-    };
-    for (mask, r) in groups {
+    if let Some(r) = group_basis {
         t.columns_mut(c, r.ncols()).copy_from(&r);
         blocks.push(c..c + r.ncols());
         eigenvalues.push(
             units
                 .iter()
-                .zip(&mask)
+                .zip(&in_group)
                 .filter(|(_, g)| **g)
                 .flat_map(|(u, _)| ev_of(u))
                 .collect(),
@@ -478,86 +473,6 @@ fn finish(
         residual,
         floor,
     })
-}
-
-/// The group (`mask`, right basis `basis`) split by eigenvalue magnitude, as
-/// long as the parts are well-conditioned: the members sorted by ln |λ|, cut
-/// at the widest gap if it is at least a factor of 4 in |λ|; each part's
-/// right basis is the orthogonal complement of the left eigenvectors of
-/// every unit outside it (accurate as a span even where the vectors of a
-/// cluster are not individually), and the cut is kept if both parts'
-/// projector norms are within `max_condition`; then each part is split
-/// again. On fine meshes this separates the crowded slow roots near −1/α
-/// (|λ| ≈ 500) from the fast roots of the same group (|λ| up to 5e8), so
-/// that the refinement decomposes them at their own scale.
-fn split_by_scale(
-    ur: &DMatrix<f64>,
-    ul: &DMatrix<f64>,
-    units: &[Unit],
-    mask: Vec<bool>,
-    basis: DMatrix<f64>,
-    settings: &BlockDiagSettings,
-) -> Result<Vec<(Vec<bool>, DMatrix<f64>)>, ModelError> {
-    let mut members: Vec<usize> = (0..units.len()).filter(|&i| mask[i]).collect();
-    if members.len() < 2 {
-        return Ok(vec![(mask, basis)]);
-    }
-    let mag = |i: usize| units[i].lambda.norm().max(f64::MIN_POSITIVE).ln();
-    members.sort_by(|&i, &j| mag(i).total_cmp(&mag(j)));
-    let (cut, gap) = (1..members.len())
-        .map(|k| (k, mag(members[k]) - mag(members[k - 1])))
-        .max_by(|x, y| x.1.total_cmp(&y.1))
-        .expect("two members");
-    if std::env::var("BD_DEBUG").is_ok() {
-        eprintln!("DBG group {} gap {:.3}", members.len(), gap.exp());
-        if members.len() > 100 {
-            for k in 1..members.len() {
-                let g = mag(members[k]) - mag(members[k - 1]);
-                if g > 1.3f64.ln() {
-                    let mut lo = vec![false; units.len()];
-                    for &i in &members[..k] {
-                        lo[i] = true;
-                    }
-                    let hi: Vec<bool> = mask.iter().zip(&lo).map(|(&m, &l)| m && !l).collect();
-                    let (r_lo, l_lo) = group_bases(ur, ul, units, &lo)?;
-                    let (r_hi, l_hi) = group_bases(ur, ul, units, &hi)?;
-                    eprintln!(
-                        "DBG   cut {k} |λ| {:.3e}|{:.3e}: κ {:.3e} {:.3e}",
-                        mag(members[k - 1]).exp(),
-                        mag(members[k]).exp(),
-                        projector_norm(&r_lo, &l_lo),
-                        projector_norm(&r_hi, &l_hi)
-                    );
-                }
-            }
-        }
-    }
-    if gap < 4f64.ln() {
-        return Ok(vec![(mask, basis)]);
-    }
-    let mut lo = vec![false; units.len()];
-    for &i in &members[..cut] {
-        lo[i] = true;
-    }
-    let hi: Vec<bool> = mask.iter().zip(&lo).map(|(&m, &l)| m && !l).collect();
-    let (r_lo, l_lo) = group_bases(ur, ul, units, &lo)?;
-    let (r_hi, l_hi) = group_bases(ur, ul, units, &hi)?;
-    if std::env::var("BD_DEBUG").is_ok() {
-        eprintln!(
-            "DBG split {} members at {cut} (|λ| {:.3e} | {:.3e}): κ {:.3e} {:.3e}",
-            members.len(),
-            mag(members[cut - 1]).exp(),
-            mag(members[cut]).exp(),
-            projector_norm(&r_lo, &l_lo),
-            projector_norm(&r_hi, &l_hi)
-        );
-    }
-    if projector_norm(&r_lo, &l_lo) > settings.max_condition || projector_norm(&r_hi, &l_hi) > settings.max_condition {
-        return Ok(vec![(mask, basis)]);
-    }
-    let mut parts = split_by_scale(ur, ul, units, lo, r_lo, settings)?;
-    parts.extend(split_by_scale(ur, ul, units, hi, r_hi, settings)?);
-    Ok(parts)
 }
 
 /// 1-norm of a matrix.
