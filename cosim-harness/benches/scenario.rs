@@ -19,14 +19,23 @@
 //!   1e-6, `tests/harness_modal.rs`).
 //!
 //! Each iteration simulates 5 s, so "× real time" is 5 s / median. The FMU
-//! is packed once, outside the timing (rotorsim packs it at start-up).
+//! is packed once, outside the timing (rotorsim takes it from the pack
+//! cache at start-up, or packs it); the loading inside the timing goes
+//! through the unpack cache (`cosim_harness::cache`) unless
+//! `ROTORSIM_CACHE_DIR=off`.
+//!
+//! Group `fmu_load` times loading the rotor FMU alone (open the archive,
+//! get the unpacked folder, read and check the description, libpython
+//! check, `fmi` import; no instance): `fmu_load/unpack` inflates it into a
+//! fresh temporary folder each time (`Fmu::load`), `fmu_load/cached` checks
+//! and links the unpack cache's entry (`Fmu::load_cached`).
 //!
 //! `cargo bench -p cosim-harness --bench scenario`
 
 use std::hint::black_box;
 use std::time::Duration;
 
-use cosim_harness::{Outcome, Plan, PlanOptions, RunOptions, Scenario, builtin};
+use cosim_harness::{Fmu, Outcome, Plan, PlanOptions, RunOptions, Scenario, builtin};
 use criterion::{Criterion, criterion_group, criterion_main};
 
 /// The built-in `paper-forward` with only the estimators named in `keep`,
@@ -84,6 +93,16 @@ fn scenario(c: &mut Criterion) {
             })
         });
     }
+    g.finish();
+
+    let mut g = c.benchmark_group("fmu_load");
+    g.warm_up_time(Duration::from_millis(200))
+        .measurement_time(Duration::from_secs(3))
+        .sample_size(20);
+    g.bench_function("unpack", |b| b.iter(|| black_box(Fmu::load(&fmu.path).expect("loads"))));
+    g.bench_function("cached", |b| {
+        b.iter(|| black_box(Fmu::load_cached(&fmu.path).expect("loads")))
+    });
     g.finish();
 }
 

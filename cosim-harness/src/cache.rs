@@ -142,10 +142,28 @@ fn verify(dir: &Path, files: &[Listed]) -> Option<bool> {
     if m.version != UNPACK_VERSION || m.files != files {
         return None;
     }
+    // In chunks that stay in L2 (reading the 20 MB library whole into a
+    // fresh buffer cost twice as much: page faults and cache misses).
+    let mut buf = vec![0u8; 1 << 18];
     for f in files {
-        let p = dir.join(&f.name);
-        let bytes = std::fs::read(&p).ok()?;
-        if bytes.len() as u64 != f.size || crc32fast::hash(&bytes) != f.crc32 {
+        let mut file = std::fs::File::open(dir.join(&f.name)).ok()?;
+        if file.metadata().ok()?.len() != f.size {
+            return None;
+        }
+        let mut h = crc32fast::Hasher::new();
+        let mut len = 0u64;
+        loop {
+            match file.read(&mut buf) {
+                Ok(0) => break,
+                Ok(k) => {
+                    h.update(&buf[..k]);
+                    len += k as u64;
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(_) => return None,
+            }
+        }
+        if len != f.size || h.finalize() != f.crc32 {
             return None;
         }
     }
