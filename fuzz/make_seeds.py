@@ -38,7 +38,13 @@ SEEDS = {
     "state-round-trip": INST + INIT + step() + GET_STATE + step() + SET_STATE + SERIALIZE + DESER_OWN
     + SET_STATE + step() + FREE,
     "forged-state": INST + INIT + step() + GET_STATE + SERIALIZE + deser_forged((0, 3)) + step(),
-    "forged-model": INST + INIT + step() + GET_STATE + SERIALIZE + deser_forged((500, 0x7F)) + step(),
+    # payload after the time (353): the model Some (1), k (1), 73 coordinates (1), the 72 modal coordinates
+    # z of LinearMethod::Modal (the default) from 357, then MODAL_TAG at 933. 0x7F in the top byte of z_1
+    # (372) or z_13 (468) makes the outputs of the next step overflow: fmi2Discard. (Before Modal was the
+    # default this seed wrote 500, the top byte of the 18th plane-permuted coordinate; in modal coordinates
+    # that one is a mode the outputs stay finite with.)
+    "forged-model": INST + INIT + step() + GET_STATE + SERIALIZE + deser_forged((372, 0x7F)) + step(),
+    "forged-mode": INST + INIT + step() + GET_STATE + SERIALIZE + deser_forged((468, 0x7F)) + step(),
     # payload: lifecycle (1), 41 values (335), start_time (8), stop_time None (1), time (8): the
     # top bytes of time are at 351 and 352
     "forged-time": INST + INIT + step() + GET_STATE + SERIALIZE + deser_forged((351, 0xF8), (352, 0x7F)) + step(),

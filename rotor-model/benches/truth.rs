@@ -1,8 +1,9 @@
 //! Truth-integrator benchmarks: the paper's 5 s run-up at the default 10 µs
 //! step (500,000 sub-steps, 72 states, rub from 0.66 s): the fused,
-//! vectorised plane-blocked product (default), the same blocks as a chain
+//! vectorised plane-blocked product, the same blocks as a chain
 //! of nalgebra `gemv` calls (before the profile pass), the full n×n
-//! product (the naive dense path) and the modal (block-diagonal) step;
+//! product (the naive dense path) and the modal (block-diagonal) step
+//! (the default);
 //! run-ups on both cores (regime-map throughput); 1000 sub-steps on finer
 //! meshes.
 //!
@@ -43,8 +44,8 @@ fn paper_run(c: &mut Criterion) {
 /// Four 5 s run-ups (μ = 0.1, 0.2, 0.3, 0.5), two on each of two threads:
 /// the regime map's work (`validation::run_regime_map` runs one run-up per
 /// (μ, k_s) cell on every core). Run-ups per second = 4 / median.
-/// `4_runups` with the default linear method (Blocked), `4_runups_modal`
-/// with Modal.
+/// `4_runups` with the default linear method (Modal since 2026-12-13,
+/// Blocked before), `4_runups_modal` with Modal.
 fn runups_two_threads(c: &mut Criterion) {
     let mut g = c.benchmark_group("truth_runups_2_threads");
     g.sample_size(10).warm_up_time(std::time::Duration::from_secs(1));

@@ -42,8 +42,7 @@ use crate::modal_step::{ModalLinear, ModalScratch};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LinearMethod {
-    /// Plane by plane: one product per decoupled block of A (default).
-    #[default]
+    /// Plane by plane: one product per decoupled block of A.
     Blocked,
     /// One full n×n product per step (the naive baseline).
     Full,
@@ -56,7 +55,9 @@ pub enum LinearMethod {
     /// [`crate::block_diagonalize`]: one small product per block of Λ, the
     /// 1×1 and 2×2 blocks by one three-diagonal kernel, the probed
     /// coordinates as dot products with rows of T (`modal_step.rs`). Equal
-    /// to [`LinearMethod::Blocked`] up to rounding amplified by cond(T).
+    /// to [`LinearMethod::Blocked`] up to rounding amplified by cond(T)
+    /// (default).
+    #[default]
     Modal,
 }
 

@@ -55,7 +55,7 @@ pub struct TruthSettings {
     pub initial: InitialCondition,
     /// Start time t0 in s (default: 0). The speed profile's time is t − t0.
     pub start_time: f64,
-    /// Representation of the linear part (default: blocked by plane; see
+    /// Representation of the linear part (default: modal; see
     /// [`LinearMethod`]).
     pub linear: LinearMethod,
 }
@@ -66,7 +66,7 @@ impl Default for TruthSettings {
             step: 1e-5,
             initial: InitialCondition::Rest,
             start_time: 0.0,
-            linear: LinearMethod::Blocked,
+            linear: LinearMethod::Modal,
         }
     }
 }
