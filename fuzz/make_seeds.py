@@ -44,7 +44,10 @@ SEEDS = {
     # default this seed wrote 500, the top byte of the 18th plane-permuted coordinate; in modal coordinates
     # that one is a mode the outputs stay finite with.)
     "forged-model": INST + INIT + step() + GET_STATE + SERIALIZE + deser_forged((372, 0x7F)) + step(),
-    "forged-mode": INST + INIT + step() + GET_STATE + SERIALIZE + deser_forged((468, 0x7F)) + step(),
+    # four top bytes at once (z_1, z_13, z_22, z_40), so that a new grouping of block_diagonalize that
+    # moves the modes still leaves one the outputs see
+    "forged-mode": INST + INIT + step() + GET_STATE + SERIALIZE
+    + deser_forged((372, 0x7F), (468, 0x7F), (540, 0x7F), (684, 0x7F)) + step(),
     # payload: lifecycle (1), 41 values (335), start_time (8), stop_time None (1), time (8): the
     # top bytes of time are at 351 and 352
     "forged-time": INST + INIT + step() + GET_STATE + SERIALIZE + deser_forged((351, 0xF8), (352, 0x7F)) + step(),
