@@ -202,7 +202,10 @@ fn bench_modal(
         b.iter(|| {
             let status = filter.step(&zs[k % zs.len()]).expect("valid step");
             k += 1;
-            assert!(matches!(status, StepStatus::Updated { .. }));
+            assert!(
+                matches!(status, StepStatus::Updated { .. }),
+                "modal, {elements} elements, step {k}: {status:?}"
+            );
             black_box(filter.covariance()[(0, 0)])
         })
     });

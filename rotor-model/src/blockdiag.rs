@@ -55,8 +55,9 @@
 //!    Λ_b that W_b diagonalises differs from the exact T⁻¹ Ab T block by
 //!    the error bound E of its level, so couplings up to |W⁻¹| E |W| in Λ'
 //!    were not resolved by that level either; they form the inherited bound.
-//!    The refinement is kept if it splits a block and cond(T') stays within
-//!    `max_condition_t`.
+//!    A step is taken for a block only if cond₁(W_b) ≤ `max_condition_level`,
+//!    and the refinement is kept if it splits a block and cond(T') stays
+//!    within `max_condition_t`.
 //!
 //! [`BlockDiagonal::residual`] and [`BlockDiagonal::condition`] report how
 //! good the result is, and the function returns an error when the condition
@@ -97,6 +98,15 @@ pub struct BlockDiagSettings {
     /// decomposition of earlier versions. At most 16 (default: 6, chosen
     /// here: the refined paper meshes use at most 3, `docs/blockdiag.md`).
     pub levels: usize,
+    /// Largest 1-norm condition number of the basis W_b of one refinement
+    /// step (Λ_b = W_b Λ_b' W_b⁻¹, balancing included); a step above it is
+    /// not taken and the block stays as it is. > 1 (default: 1e3, chosen
+    /// here: at 128 elements the first step splits only 77 of 301 states off
+    /// the cluster block at cond(W_b) = 1.2e4, cond(T) 630 → 7.5e4, and the
+    /// modal EKF's innovation covariance loses positive definiteness at step
+    /// 3; every step on 8 … 64 elements has cond(W_b) ≤ 632,
+    /// `docs/blockdiag.md`).
+    pub max_condition_level: f64,
 }
 
 impl Default for BlockDiagSettings {
@@ -106,6 +116,7 @@ impl Default for BlockDiagSettings {
             max_condition_t: 1e6,
             max_coupling: 1e-12,
             levels: 6,
+            max_condition_level: 1e3,
         }
     }
 }
@@ -132,6 +143,13 @@ impl BlockDiagSettings {
                 "max_coupling",
                 self.max_coupling,
                 "a finite number > 0",
+            ));
+        }
+        if !(self.max_condition_level.is_finite() && self.max_condition_level > 1.0) {
+            return Err(ModelError::bad(
+                "max_condition_level",
+                self.max_condition_level,
+                "a finite number > 1",
             ));
         }
         if self.levels > 16 {
@@ -507,7 +525,11 @@ fn refine(
         let sub = if nb > 2 {
             let lb = part.lambda_full.view((r.start, r.start), (nb, nb)).into_owned();
             // a block the eigensolver or the bounds refuse stays as it is
-            component(&lb, settings, depth + 1).ok().filter(|c| c.blocks.len() > 1)
+            component(&lb, settings, depth + 1).ok().filter(|c| {
+                let wb = DMatrix::from_fn(nb, nb, |i, j| c.d[i] * c.t[(i, j)]);
+                let wb_inv = DMatrix::from_fn(nb, nb, |i, j| c.t_inv[(i, j)] / c.d[j]);
+                c.blocks.len() > 1 && norm1(&wb) * norm1(&wb_inv) <= settings.max_condition_level
+            })
         } else {
             None
         };
