@@ -947,8 +947,19 @@ fn innovation_covariance(h: Observation<'_>, u: &DMatrix<f64>, r: &DMatrix<f64>,
             }
         }
         Observation::Dense(hm) => {
+            // s[:, b] = r[:, b] + Σ_i H[:, i] U[i, b], over the columns of H
+            // (m entries each: no n × m product set-up for m = 4)
             s.copy_from(r);
-            s.gemm(1.0, hm, u, 1.0);
+            let (hs, us) = (hm.as_slice(), u.as_slice());
+            let n = hm.ncols();
+            for b in 0..m {
+                let sb = &mut s.as_mut_slice()[b * m..(b + 1) * m];
+                for (hi, &ub) in hs.chunks_exact(m).zip(&us[b * n..(b + 1) * n]) {
+                    for (o, h) in sb.iter_mut().zip(hi) {
+                        *o += h * ub;
+                    }
+                }
+            }
         }
     }
     symmetrise_in_place(s);

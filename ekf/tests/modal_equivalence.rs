@@ -29,7 +29,9 @@ const SEED: u64 = 20210503;
 /// Samples compared: to 0.8 s, 137 ms into the rub.
 const END: usize = 800;
 /// Asserted bound of both differences (measured: state 9.2e-8 `paper`,
-/// 1.5e-8 `stabilised`; NIS 5.6e-9, 1.1e-8).
+/// 1.5e-8 `stabilised`; NIS 5.6e-9, 1.1e-8 with the separate modal predict
+/// and update; with the fused step, `ekf/tests/modal_fused_step.rs`:
+/// 1.0e-7, 1.5e-8; NIS 5.8e-9, 1.2e-8).
 const TOL: f64 = 1e-6;
 
 fn rotor() -> &'static Rotor {

@@ -38,7 +38,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DVector};
 
-use super::{Backend, Jacobian, Observation, UpdateTerms, mirror_lower};
+use super::{Backend, Jacobian, Observation, UpdateTerms};
 use crate::EkfError;
 use crate::StructuredFaer;
 
@@ -58,6 +58,9 @@ pub struct BlockDiagonalMatrix {
     diag: Vec<f64>,
     sub: Vec<f64>,
     sup: Vec<f64>,
+    /// `diag` with 1 on the rows of blocks larger than 2: the modal
+    /// sweep's diagonal, whose `W` holds `Λ W` on those rows.
+    diag_sweep: Vec<f64>,
 }
 
 impl BlockDiagonalMatrix {
@@ -108,12 +111,17 @@ impl BlockDiagonalMatrix {
                 }
             }
         }
+        let mut diag_sweep = diag.clone();
+        for (s, b) in placed.iter().filter(|(_, b)| b.nrows() > SMALL) {
+            diag_sweep[*s..s + b.nrows()].fill(1.0);
+        }
         Ok(Self {
             n,
             blocks: placed,
             diag,
             sub,
             sup,
+            diag_sweep,
         })
     }
 
@@ -307,17 +315,23 @@ impl pulp::WithSimd for TriLeft<'_> {
     }
 }
 
-/// `out[i, j] ← Σ_k Λ[i, k] W[k, j] + Q[i, j] + Σ_c A[i, c] B[j, c]` for
-/// `i ≥ j` (the lower half, one column at a time), with `Λ` the
-/// tridiagonal part (rows of larger blocks get only the `Q` and `A Bᵀ`
-/// terms; the caller adds their `Λ W` rows). `A`, `B` are `n × k`; `W` is
-/// stored with a zero row above and below each column (leading dimension
-/// `n + 2`), so every row reads its neighbours without a special case.
+/// `out[i, j] = out[j, i] ← Σ_k T[i, k] W[k, j] + Q[i, j] + Σ_c A[i, c] B[j, c]`
+/// for `i ≥ j`, one column `j` at a time, with `T` tridiagonal (`diag`,
+/// `sub`, `sup`). `A`, `B` are `n × k`; `W` is stored with a zero row above
+/// and below each column (leading dimension `n + 2`), so every row reads its
+/// neighbours without a special case. The modal back end passes `W = P Λᵀ`
+/// with the rows of the blocks larger than 2 replaced by `Λ W` and `T = 1`
+/// there, so `T W` is `Λ P Λᵀ` on every row.
 ///
 /// Each entry is one chain of fused multiply–adds,
 /// `fma(u, W[i+1], fma(l, W[i-1], fma(d, W[i], Q)))` then `fma(A[i, c], B[j, c], ·)`
-/// for `c = 0, 1, …`, accumulated in registers for 16 rows at a time and
-/// stored once.
+/// for `c = 0, 1, …`, accumulated in registers for up to 32 rows and stored
+/// once into the lower half and once, transposed, into the upper half (so
+/// the result is exactly symmetric without a mirror pass). A column's rows
+/// go in chunks of 32, 16, 8 and 4; the last 1–3 rows are a chunk of 4
+/// ending at row `n - 1` that overlaps the previous one (recomputing the
+/// same values in the same order); only columns with fewer than 4 rows in
+/// the lower half go entry by entry.
 struct LowerSweep<'a> {
     inputs: SweepInputs<'a>,
     out: &'a mut [f64],
@@ -332,7 +346,6 @@ struct SweepInputs<'a> {
     q: &'a [f64],
     a: &'a [f64],
     b: &'a [f64],
-    k: usize,
     n: usize,
 }
 
@@ -344,36 +357,43 @@ impl pulp::WithSimd for LowerSweep<'_> {
         let Self { inputs, out } = self;
         let n = inputs.n;
         for j in 0..n {
-            let col = &mut out[j * n..(j + 1) * n];
             let mut i = j;
-            while i < n {
-                let left = n - i;
-                if left >= 16 {
-                    sweep_rows::<16>(&inputs, j, i, col);
-                    i += 16;
-                } else if left >= 8 {
-                    sweep_rows::<8>(&inputs, j, i, col);
-                    i += 8;
-                } else if left >= 4 {
-                    sweep_rows::<4>(&inputs, j, i, col);
-                    i += 4;
+            while n - i >= 16 {
+                sweep_rows::<16>(&inputs, j, i, out);
+                i += 16;
+            }
+            if n - i >= 8 {
+                sweep_rows::<8>(&inputs, j, i, out);
+                i += 8;
+            }
+            if n - i >= 4 {
+                sweep_rows::<4>(&inputs, j, i, out);
+                i += 4;
+            }
+            if i < n {
+                if n - j >= 4 {
+                    // the last rows as a chunk of 4 ending at n - 1
+                    sweep_rows::<4>(&inputs, j, n - 4, out);
                 } else {
-                    sweep_rows::<1>(&inputs, j, i, col);
-                    i += 1;
+                    for i in i..n {
+                        sweep_rows::<1>(&inputs, j, i, out);
+                    }
                 }
             }
         }
     }
 }
 
-/// Rows `i0 .. i0 + R` of column `j` of [`LowerSweep`] into `col`.
+/// Rows `i0 .. i0 + R` of column `j` of [`LowerSweep`], and their mirror
+/// in row `j`.
 #[inline(always)]
-fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, col: &mut [f64]) {
-    let n = sw.n;
-    let ld = n + 2;
+fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, out: &mut [f64]) {
+    #[inline(always)]
     fn arr<const R: usize>(v: &[f64], at: usize) -> &[f64; R] {
         v[at..at + R].try_into().expect("R rows")
     }
+    let n = sw.n;
+    let ld = n + 2;
     let (d, l, u) = (arr::<R>(sw.diag, i0), arr::<R>(sw.sub, i0), arr::<R>(sw.sup, i0));
     let q = arr::<R>(sw.q, j * n + i0);
     // padded column: W[i, j] at j * ld + 1 + i
@@ -386,14 +406,17 @@ fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, col: &m
     for t in 0..R {
         acc[t] = u[t].mul_add(wp[t], l[t].mul_add(wm[t], d[t].mul_add(w0[t], q[t])));
     }
-    for c in 0..sw.k {
-        let bc = sw.b[c * n + j];
-        let ac = arr::<R>(sw.a, c * n + i0);
+    for (ac, bc) in sw.a.chunks_exact(n).zip(sw.b.chunks_exact(n)) {
+        let bc = bc[j];
+        let ac = arr::<R>(ac, i0);
         for t in 0..R {
             acc[t] = ac[t].mul_add(bc, acc[t]);
         }
     }
-    col[i0..i0 + R].copy_from_slice(&acc);
+    out[j * n + i0..j * n + i0 + R].copy_from_slice(&acc);
+    for (t, v) in acc.iter().enumerate() {
+        out[(i0 + t) * n + j] = *v;
+    }
 }
 
 /// `W ← P Λᵀ` into the padded layout of [`LowerSweep`] (leading dimension
@@ -452,14 +475,29 @@ impl pulp::WithSimd for RightTranspose<'_> {
     }
 }
 
+/// `Σ a_i b_i`, left to right. (Plain multiply and add: outside a `pulp`
+/// dispatch the baseline target has no FMA, and `mul_add` would be a
+/// library call.)
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).fold(0.0, |acc, (x, y)| acc + x * y)
+}
+
+/// `y ← y + α x`.
+fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
+    for (o, v) in y.iter_mut().zip(x) {
+        *o += alpha * v;
+    }
+}
+
 /// The modal back end; see the module docs. Falls back to the structured
 /// faer back end for Jacobians that are not [`Jacobian::BlockLowRank`].
 #[derive(Debug, Clone, Default)]
 pub struct ModalBackend {
     fallback: StructuredFaer,
     /// `W = P Λᵀ`, `n × n` with a zero row above and below each column
-    /// (see [`LowerSweep`]).
+    /// (see [`LowerSweep`]), and the panel of a big block's rows `Λ_I W[I, :]`.
     h: Vec<f64>,
+    panel: Vec<f64>,
     /// The rank terms of the sweep: `A = [L | Z | K | V]`,
     /// `B = [Z | L | V | K]` (`n × (2r + 2m)`; the first `2r` columns are
     /// the predict's, the last `2m` the update's).
@@ -496,10 +534,16 @@ struct FusedConstants {
 
 impl FusedConstants {
     fn fits(&self, base: &BlockDiagonalMatrix, q: &DMatrix<f64>, h: &DMatrix<f64>) -> bool {
+        let n = q.nrows();
         self.base_key == (base as *const BlockDiagonalMatrix as usize, base.dim())
-            && self.q_key == (q.as_ptr() as usize, q.nrows())
-            && q.diagonal().iter().eq(self.q_diagonal.iter())
-            && self.h == *h
+            && self.q_key == (q.as_ptr() as usize, n)
+            && self
+                .q_diagonal
+                .iter()
+                .enumerate()
+                .all(|(i, d)| q.as_slice()[i * (n + 1)] == *d)
+            && self.h.shape() == h.shape()
+            && self.h.as_slice() == h.as_slice()
     }
 
     fn new(base: &BlockDiagonalMatrix, q: &DMatrix<f64>, h: &DMatrix<f64>) -> Self {
@@ -573,22 +617,33 @@ impl ModalBackend {
             Par::Seq,
         );
         base.apply_left(self.y.as_slice(), self.ly.as_mut_slice(), r);
-        self.small.gemm(1.0, &self.rr.transpose(), &self.y, 0.0);
-        // Z = Λ Y + L (Rᵀ Y) / 2 into left[:, r..2r]
+        // Rᵀ Y (r × r dot products)
+        for b in 0..r {
+            for a in 0..r {
+                self.small[(a, b)] = dot(self.rr.column(a).as_slice(), self.y.column(b).as_slice());
+            }
+        }
+        // Z = Λ Y + L (Rᵀ Y) / 2 into left[:, r..2r], column by column
         {
-            let (l, mut z) = self.left.columns_range_pair_mut(0..r, r..2 * r);
-            z.copy_from(&self.ly);
-            z.gemm(0.5, &l, &self.small, 1.0);
+            let (l, z) = self.left.as_mut_slice()[..2 * r * n].split_at_mut(r * n);
+            for b in 0..r {
+                let zb = &mut z[b * n..(b + 1) * n];
+                zb.copy_from_slice(&self.ly.as_slice()[b * n..(b + 1) * n]);
+                for a in 0..r {
+                    axpy(zb, 0.5 * self.small[(a, b)], &l[a * n..(a + 1) * n]);
+                }
+            }
         }
         self.right.columns_mut(0, r).copy_from(&self.left.columns(r, r));
         self.right.columns_mut(r, r).copy_from(&self.left.columns(0, r));
     }
 
     /// `out ← Λ P Λᵀ + Q + left[:, ..k] right[:, ..k]ᵀ`, exactly
-    /// symmetric: `W = P Λᵀ`, then one sweep over the lower half (the
-    /// tridiagonal rows of `Λ W`, `Q` and the rank-`k` terms), the rows of
-    /// the blocks larger than 2 added by one faer product each, and one
-    /// mirror.
+    /// symmetric: `W = P Λᵀ` (vectorised column operations for the blocks
+    /// of size ≤ 2, one faer product per larger block), the rows of the
+    /// larger blocks replaced by `Λ_I W[I, :]` (one faer product each), then
+    /// one sweep over the lower half that writes both halves
+    /// ([`LowerSweep`]).
     fn sweep(
         &mut self,
         p: &DMatrix<f64>,
@@ -630,30 +685,40 @@ impl ModalBackend {
                 Par::Seq,
             );
         }
+        // rows of the big blocks: W[I, 0..s+l] ← Λ_I W[I, 0..s+l] (the
+        // columns the lower half reads), through a small panel
+        for (s, b) in base.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
+            let (s, l) = (*s, b.nrows());
+            if self.panel.len() < l * (s + l) {
+                self.panel.resize(l * (s + l), 0.0);
+            }
+            let bv = MatRef::from_column_major_slice(b.as_slice(), l, l);
+            let wv = MatRef::from_column_major_slice_with_stride(&self.h[1..], n, n, ld);
+            matmul(
+                MatMut::from_column_major_slice_mut(&mut self.panel[..l * (s + l)], l, s + l),
+                Accum::Replace,
+                bv,
+                wv.submatrix(s, 0, l, s + l),
+                1.0,
+                Par::Seq,
+            );
+            for j in 0..s + l {
+                self.h[j * ld + 1 + s..j * ld + 1 + s + l].copy_from_slice(&self.panel[j * l..(j + 1) * l]);
+            }
+        }
         pulp::Arch::new().dispatch(LowerSweep {
             inputs: SweepInputs {
-                diag: &base.diag,
+                diag: &base.diag_sweep,
                 sub: &base.sub,
                 sup: &base.sup,
                 w: &self.h,
                 q: q.as_slice(),
                 a: &self.left.as_slice()[..n * k],
                 b: &self.right.as_slice()[..n * k],
-                k,
                 n,
             },
             out: out.as_mut_slice(),
         });
-        // rows of the big blocks, columns 0..s+l (the lower half and the
-        // block's upper corner, which the mirror overwrites)
-        let wv = MatRef::from_column_major_slice_with_stride(&self.h[1..], n, n, ld);
-        for (s, b) in base.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
-            let l = b.nrows();
-            let bv = MatRef::from_column_major_slice(b.as_slice(), l, l);
-            let dv = MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, n).submatrix_mut(*s, 0, l, s + l);
-            matmul(dv, Accum::Add, bv, wv.submatrix(*s, 0, l, s + l), 1.0, Par::Seq);
-        }
-        mirror_lower(out);
     }
 
     /// `out ← Λ P Λᵀ + L Zᵀ + Z Lᵀ + Q`.
@@ -757,7 +822,9 @@ impl Backend for ModalBackend {
             Par::Seq,
         );
         base.apply_left(self.pg.as_slice(), u.as_mut_slice(), m);
-        *u += &consts.qh;
+        for (o, x) in u.as_mut_slice().iter_mut().zip(consts.qh.as_slice()) {
+            *o += x;
+        }
         if r > 0 {
             // H [L | Z] (m × 2r); U += [Z | L] (H [L | Z])ᵀ
             if self.hlz.shape() != (m, 2 * r) {
@@ -806,9 +873,17 @@ impl Backend for ModalBackend {
             Some(UpdateTerms { gain: kg, u, s, .. }) => {
                 let m = kg.ncols();
                 // right[:, 2r..] = [V | K], left[:, 2r..] = [K | V], V = K S / 2 - U
-                let mut v = self.right.columns_mut(r2, m);
-                v.copy_from(u);
-                v.gemm(0.5, kg, s, -1.0);
+                let n = kg.nrows();
+                let v = &mut self.right.as_mut_slice()[r2 * n..(r2 + m) * n];
+                for b in 0..m {
+                    let vb = &mut v[b * n..(b + 1) * n];
+                    for (o, x) in vb.iter_mut().zip(&u.as_slice()[b * n..(b + 1) * n]) {
+                        *o = -x;
+                    }
+                    for a in 0..m {
+                        axpy(vb, 0.5 * s[(a, b)], &kg.as_slice()[a * n..(a + 1) * n]);
+                    }
+                }
                 self.right.columns_mut(r2 + m, m).copy_from(kg);
                 self.left.columns_mut(r2, m).copy_from(kg);
                 self.left.columns_mut(r2 + m, m).copy_from(&self.right.columns(r2, m));
