@@ -152,6 +152,18 @@ pub struct TruthIntegrator {
     carry: Carry,
 }
 
+/// True if the node at (y, x) is certainly inside the clearance circle,
+/// √(y² + x²) < r0, decided without the two `hypot` of [`contact_force`]
+/// (most sub-steps of a run): y² + x² in floating point is within 3 ulp of
+/// its exact value, so y² + x² < r0² (1 − 1e-10) implies d < r0 (1 − 4e-11),
+/// and hypot (within 1 ulp) then is below r0 too, so `contact_force`
+/// would return no force: the same (+0, +0) bit for bit. Used only for
+/// r0² > 1e-280, where an underflow of y² or x² is far below the margin.
+fn clearly_inside(y: f64, x: f64, clearance: f64) -> bool {
+    let c2 = clearance * clearance;
+    c2 > 1e-280 && y * y + x * x < c2 * (1.0 - 1e-10)
+}
+
 /// Values at grid point `k` computed by the sub-step that ended there.
 #[derive(Debug, Clone)]
 struct Carry {
@@ -623,7 +635,12 @@ impl TruthIntegrator {
                 vx: self.probe(4 * i + 3),
             };
             let [ks, mu] = self.state.contact_params[i];
-            let f = contact_force(c, m, omega0, ks, mu);
+            let f = if clearly_inside(m.y, m.x, c.clearance) {
+                // what `contact_force` returns for these fields without contact
+                ContactForce::default()
+            } else {
+                contact_force(c, m, omega0, ks, mu)
+            };
             if f.in_contact {
                 self.state.contact_steps[i] += 1;
                 if self.state.first_contact.is_none() {
@@ -654,5 +671,44 @@ impl TruthIntegrator {
         }
         self.state.whirl += d;
         self.state.whirl_raw = raw;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::clearly_inside;
+    use crate::contact::{ContactForce, NodeMotion, contact_force};
+
+    /// Wherever the shortcut says "inside", `contact_force` returns no force,
+    /// bit for bit: 200,000 points at radii within 1e-9 of the clearance and
+    /// far inside, at every angle; and the shortcut does take most of them.
+    #[test]
+    fn clearly_inside_implies_no_contact_force() {
+        let plane = crate::presets::paper().contacts[0].clone();
+        let r0 = plane.clearance;
+        let mut taken = 0;
+        for k in 0..200_000u32 {
+            let a = f64::from(k) * 0.618_033_988_75 * std::f64::consts::TAU;
+            let rel = if k % 2 == 0 {
+                1.0 + (f64::from(k % 2001) - 1000.0) * 1e-12
+            } else {
+                f64::from(k % 997) / 997.0
+            };
+            let (y, x) = (r0 * rel * a.sin(), r0 * rel * a.cos());
+            if clearly_inside(y, x, r0) {
+                taken += 1;
+                let m = NodeMotion {
+                    y,
+                    x,
+                    vy: 1.0,
+                    vx: -2.0,
+                };
+                let f = contact_force(&plane, m, 100.0, 1.0, 0.2);
+                let d = ContactForce::default();
+                assert!(!f.in_contact, "({y:e}, {x:e})");
+                assert_eq!((f.fy.to_bits(), f.fx.to_bits()), (d.fy.to_bits(), d.fx.to_bits()));
+            }
+        }
+        assert!(taken > 100_000, "{taken}");
     }
 }

@@ -172,13 +172,15 @@ fn modal_rub_statistics_equal_blocked() {
         let m = rub_stats(&rotor, LinearMethod::Modal);
         println!("μ = {mu}\n  blocked: {b:?}\n  modal:   {m:?}");
         assert_eq!(b.first_contact, m.first_contact, "μ {mu}");
+        // the tolerances of the doc comment (the code had looser ones, 1e-3,
+        // 0.01 and 0.02, than it said)
         assert!(
-            (b.whirl_rate - m.whirl_rate).abs() <= 1e-3 * b.whirl_rate.abs(),
+            (b.whirl_rate - m.whirl_rate).abs() <= 1e-5 * b.whirl_rate.abs(),
             "μ {mu}"
         );
-        assert!((b.contact_fraction - m.contact_fraction).abs() <= 0.01, "μ {mu}");
+        assert!((b.contact_fraction - m.contact_fraction).abs() <= 0.005, "μ {mu}");
         assert!(
-            (b.mean_force - m.mean_force).abs() <= 0.02 * b.mean_force.max(1.0),
+            (b.mean_force - m.mean_force).abs() <= 1e-3 * b.mean_force.max(1.0),
             "μ {mu}"
         );
     }
