@@ -78,10 +78,10 @@ pub struct BlockDiagSettings {
     /// Largest spectral-projector norm (eigenvalue condition number) of a
     /// 1×1 or 2×2 block; units above it join the dense group, which grows
     /// until its own projector norm is below it. > 1 (default: 3, chosen
-    /// here: on the paper rotor 3 gives cond(T) = 61 and the cluster at −1/α
-    /// as one 14×14 block per plane; 10 and 100 give cond(T) = 115 and 183
-    /// and the same accuracy within a factor of 3,
-    /// `examples/block_diagonal.rs`).
+    /// here: on the paper rotor, one level (`levels` = 0), 3 gives
+    /// cond(T) = 61 and the cluster at −1/α as one 14×14 block per plane;
+    /// 10 and 100 give cond(T) = 115 and 183 and the same accuracy within a
+    /// factor of 3, `examples/block_diagonal.rs`).
     pub max_condition: f64,
     /// Largest accepted 1-norm condition number of the balanced T, > 1
     /// (default: 1e6).
