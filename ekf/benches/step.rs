@@ -94,9 +94,13 @@ struct ModalProblem {
 impl ModalProblem {
     /// The model, the measurement and the setup of `problem` in modal
     /// coordinates, or `None` if the block diagonalisation fails its bounds.
-    fn new(problem: &ImplicitRotorProblem, elements: usize) -> Option<(Self, LinearMeasurement, FilterSetup)> {
+    fn new(
+        problem: &ImplicitRotorProblem,
+        elements: usize,
+        settings: &rotor_model::BlockDiagSettings,
+    ) -> Option<(Self, LinearMeasurement, FilterSetup)> {
         let rotor = rotor_model::Rotor::new(ekf::samples::refined_paper_config(elements / 8)).ok()?;
-        let bd = match rotor_model::block_diagonalize(rotor.state_matrix()) {
+        let bd = match rotor_model::block_diagonalize_with(rotor.state_matrix(), settings) {
             Ok(bd) => bd,
             Err(e) => {
                 eprintln!("modal, {elements} elements: block diagonalisation failed ({e}); no modal bench");
@@ -187,18 +191,22 @@ impl ProcessModel for ModalProblem {
     }
 }
 
+/// `ekf_step/modal/<elements>` with `rotor_model::block_diagonalize`'s
+/// default settings, or `ekf_step/<id>/<elements>` with other settings.
 fn bench_modal(
     group: &mut BenchmarkGroup<'_, WallTime>,
     elements: usize,
     problem: &ImplicitRotorProblem,
     zs: &[Vec<f64>],
+    variant: Option<(&str, rotor_model::BlockDiagSettings)>,
 ) {
-    let Some((process, measurement, setup)) = ModalProblem::new(problem, elements) else {
+    let (id, settings) = variant.unwrap_or(("modal", Default::default()));
+    let Some((process, measurement, setup)) = ModalProblem::new(problem, elements, &settings) else {
         return;
     };
     let mut filter = Ekf::new(process, measurement, setup, ModalBackend::default()).expect("valid modal problem");
     let mut k = 0usize;
-    group.bench_with_input(BenchmarkId::new("modal", elements), &elements, |b, _| {
+    group.bench_with_input(BenchmarkId::new(id, elements), &elements, |b, _| {
         b.iter(|| {
             let status = filter.step(&zs[k % zs.len()]).expect("valid step");
             k += 1;
@@ -230,7 +238,18 @@ fn bench_step(c: &mut Criterion) {
         let banded =
             implicit_rotor_problem(elements / 8, ImplicitForm::Sparse, LuKind::Banded, 1).expect("valid rotor problem");
         bench_backend::<SparseFaer>(&mut group, elements, &banded, &zs, Some("sparse-banded"));
-        bench_modal(&mut group, elements, &problem, &zs);
+        bench_modal(&mut group, elements, &problem, &zs, None);
+        // With EKF_STEP_ONE_LEVEL set, also the modal back end on the
+        // single-level decomposition of earlier versions (`levels = 0`,
+        // largest block 14/26/75/150/301): `ekf_step/modal-one-level/<e>`,
+        // the before of docs/blockdiag.md (not in the table or the PNG).
+        if std::env::var_os("EKF_STEP_ONE_LEVEL").is_some() {
+            let one = rotor_model::BlockDiagSettings {
+                levels: 0,
+                ..Default::default()
+            };
+            bench_modal(&mut group, elements, &problem, &zs, Some(("modal-one-level", one)));
+        }
     }
     group.finish();
 }

@@ -1,16 +1,28 @@
-//! Why `rotor_model::block_diagonalize` keeps the overdamped cluster as one
-//! dense block, measured: for every block larger than 3×3, the spread and the
+//! Why one level of `rotor_model::block_diagonalize` (`levels = 0`) keeps
+//! the overdamped cluster as one dense block, measured: for every block
+//! larger than 3×3 of that decomposition, the spread and the
 //! smallest gap of its eigenvalues, ‖Λ_c‖ (max |entry| and Frobenius), the
 //! condition number of the eigenvector matrix of Λ_c (columns of unit
-//! length, faer's complex `eigen`), and what a second block diagonalisation
-//! of Λ_c at its own scale gives.
+//! length, faer's complex `eigen`), what a second (one-level) block
+//! diagonalisation of Λ_c at its own scale gives, and what repeating that on
+//! every block larger than 2 until nothing splits gives ("recursive",
+//! without the bounds of the refinement in `blockdiag.rs`).
 //!
 //! ```text
 //! cargo run --release -p ekf --example blockdiag_cluster [-- 8 16 32 64 128]
 //! ```
 
 use nalgebra::DMatrix;
-use rotor_model::{Rotor, block_diagonalize, presets};
+use rotor_model::{BlockDiagSettings, Rotor, block_diagonalize_with, presets};
+
+/// The single-level decomposition.
+fn one_level(a: &DMatrix<f64>) -> Result<rotor_model::BlockDiagonal, rotor_model::ModelError> {
+    let settings = BlockDiagSettings {
+        levels: 0,
+        ..Default::default()
+    };
+    block_diagonalize_with(a, &settings)
+}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
@@ -22,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for elements in meshes {
         let rotor = Rotor::new(presets::paper_refined(elements / 8))?;
         let a = rotor.state_matrix();
-        let bd = block_diagonalize(a)?;
+        let bd = one_level(a)?;
         let anorm = a.abs().max();
         println!(
             "elements {elements}: n {}, max|A| {anorm:.3e}, cond(T) {:.3e}, max block {}",
@@ -79,7 +91,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "    recursive: blocks {hist:?}, cond1(Tc) {:.3e}, max off-block {off:.3e}",
                 n1(&tc) * n1(&tci)
             );
-            match block_diagonalize(&lc) {
+            match one_level(&lc) {
                 Ok(b2) => {
                     let mut sizes = std::collections::BTreeMap::new();
                     for s in b2.block_sizes() {
@@ -101,7 +113,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// nothing splits: the basis and the block sizes.
 fn recurse(m: &DMatrix<f64>, depth: usize) -> (DMatrix<f64>, Vec<usize>) {
     let n = m.nrows();
-    let Ok(bd) = block_diagonalize(m) else {
+    let Ok(bd) = one_level(m) else {
         return (DMatrix::identity(n, n), vec![n]);
     };
     if bd.blocks.len() == 1 || depth > 6 {
