@@ -141,6 +141,13 @@ struct ModalForm {
     jf: Vec<[[f64; 4]; 2]>,
     touching: Vec<bool>,
     z_next: DVector<f64>,
+    /// Work space of the Jacobian: `J_j` (2p × 4p), `J_j C Φ^j` (2p × n),
+    /// `J_j C W_l` (2p × 2p).
+    jj: DMatrix<f64>,
+    first: DMatrix<f64>,
+    coef: DMatrix<f64>,
+    /// The stacked `B_{N-1-j}ᵀ` of the contact sub-steps (2pN × k).
+    bstack: DMatrix<f64>,
 }
 
 /// Singular values of `[W_0 … W_{N-1}]` below this fraction of the
@@ -281,6 +288,10 @@ impl ModalForm {
             jf: vec![[[0.0; 4]; 2]; substeps * p],
             touching: vec![false; substeps * p],
             z_next: DVector::zeros(n_eta),
+            jj: DMatrix::zeros(2 * p, 4 * p),
+            first: DMatrix::zeros(2 * p, n),
+            coef: DMatrix::zeros(2 * p, 2 * p),
+            bstack: DMatrix::zeros(0, 0),
         })
     }
 }
@@ -680,49 +691,63 @@ impl RotorProcess {
         self.contact_list.clear();
         self.contact_list.extend((0..n_sub).filter(|&j| self.contact_at[j]));
         let c = self.contact_list.len();
-        // J_j as a 2p × 4p matrix
-        let jmat = |m: &ModalForm, j: usize| {
-            let mut jj = DMatrix::zeros(w2, 4 * np);
+        for a in 0..c {
+            let j = self.contact_list[a];
+            // J_j as a 2p × 4p matrix
+            m.jj.fill(0.0);
             for q in 0..np {
                 if m.touching[j * np + q] {
-                    for a in 0..2 {
+                    for r in 0..2 {
                         for k in 0..4 {
-                            jj[(2 * q + a, 4 * q + k)] = m.jf[j * np + q][a][k];
+                            m.jj[(2 * q + r, 4 * q + k)] = m.jf[j * np + q][r][k];
                         }
                     }
                 }
             }
-            jj
-        };
-        for a in 0..c {
-            let j = self.contact_list[a];
-            let jj = jmat(&m, j);
             // ρ_j = J_j (C Φ^j)  (2p × n), stored as columns of `rho`
-            let first = &jj * &m.cpow[j];
+            m.first.gemm(1.0, &m.jj, &m.cpow[j], 0.0);
             for k in 0..w2 {
-                m.rho.column_mut(a * w2 + k).copy_from(&first.row(k).transpose());
+                m.rho.column_mut(a * w2 + k).copy_from(&m.first.row(k).transpose());
             }
             for b in 0..a {
                 let i = self.contact_list[b];
-                let coef = &jj * &m.cw[j - 1 - i];
+                m.coef.gemm(1.0, &m.jj, &m.cw[j - 1 - i], 0.0);
+                // rho[:, a] (n × 2p) += rho[:, b] (n × 2p) coefᵀ, as
+                // 2p × 2p column updates (no n × 2p product set-up)
                 let (done, mut rest) = m.rho.columns_range_pair_mut(0..a * w2, a * w2..(a + 1) * w2);
-                // rest (n × 2p) += done[:, b] (n × 2p) coefᵀ
-                rest.gemm(1.0, &done.columns(b * w2, w2), &coef.transpose(), 1.0);
+                for k in 0..w2 {
+                    let mut dst = rest.column_mut(k);
+                    for t in 0..w2 {
+                        let (cf, src) = (m.coef[(k, t)], done.column(b * w2 + t));
+                        for (o, v) in dst.as_mut_slice().iter_mut().zip(src.as_slice()) {
+                            *o += cf * v;
+                        }
+                    }
+                }
             }
         }
         let k = m.q_basis.ncols();
         if n_sub > 1 && c * w2 > k {
             values.columns_mut(0, k).copy_from(&m.q_basis);
-            let mut r = values.columns_mut(rank, k);
+            // R = Σ_a ρ_a B_{N-1-j_a}ᵀ as one product [ρ_0 … ρ_{c-1}] [B…ᵀ; …]
+            if m.bstack.shape() != (rank, k) {
+                m.bstack = DMatrix::zeros(rank, k);
+            }
             for a in 0..c {
                 let j = self.contact_list[a];
-                r.gemm(
-                    1.0,
-                    &m.rho.columns(a * w2, w2),
-                    &m.b_coef[n_sub - 1 - j].transpose(),
-                    1.0,
-                );
+                m.bstack
+                    .rows_mut(a * w2, w2)
+                    .copy_from(&m.b_coef[n_sub - 1 - j].transpose());
             }
+            let n = values.nrows();
+            faer::linalg::matmul::matmul(
+                faer::MatMut::from_column_major_slice_mut(&mut values.as_mut_slice()[rank * n..(rank + k) * n], n, k),
+                faer::Accum::Add,
+                faer::MatRef::from_column_major_slice(&m.rho.as_slice()[..c * w2 * n], n, c * w2),
+                faer::MatRef::from_column_major_slice_with_stride(m.bstack.as_slice(), c * w2, k, rank),
+                1.0,
+                faer::Par::Seq,
+            );
         } else {
             for a in 0..c {
                 let j = self.contact_list[a];

@@ -475,14 +475,8 @@ impl pulp::WithSimd for RightTranspose<'_> {
     }
 }
 
-/// `Σ a_i b_i`, left to right. (Plain multiply and add: outside a `pulp`
-/// dispatch the baseline target has no FMA, and `mul_add` would be a
-/// library call.)
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).fold(0.0, |acc, (x, y)| acc + x * y)
-}
-
-/// `y ← y + α x`.
+/// `y ← y + α x`. (Plain multiply and add: outside a `pulp` dispatch the
+/// baseline target has no FMA, and `mul_add` would be a library call.)
 fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
     for (o, v) in y.iter_mut().zip(x) {
         *o += alpha * v;
@@ -617,22 +611,27 @@ impl ModalBackend {
             Par::Seq,
         );
         base.apply_left(self.y.as_slice(), self.ly.as_mut_slice(), r);
-        // Rᵀ Y (r × r dot products)
-        for b in 0..r {
-            for a in 0..r {
-                self.small[(a, b)] = dot(self.rr.column(a).as_slice(), self.y.column(b).as_slice());
-            }
-        }
-        // Z = Λ Y + L (Rᵀ Y) / 2 into left[:, r..2r], column by column
+        // Rᵀ Y (r × r)
+        matmul(
+            MatMut::from_column_major_slice_mut(self.small.as_mut_slice(), r, r),
+            Accum::Replace,
+            rv.transpose(),
+            MatRef::from_column_major_slice(self.y.as_slice(), n, r),
+            1.0,
+            Par::Seq,
+        );
+        // Z = Λ Y + L (Rᵀ Y) / 2 into left[:, r..2r]
         {
             let (l, z) = self.left.as_mut_slice()[..2 * r * n].split_at_mut(r * n);
-            for b in 0..r {
-                let zb = &mut z[b * n..(b + 1) * n];
-                zb.copy_from_slice(&self.ly.as_slice()[b * n..(b + 1) * n]);
-                for a in 0..r {
-                    axpy(zb, 0.5 * self.small[(a, b)], &l[a * n..(a + 1) * n]);
-                }
-            }
+            z.copy_from_slice(self.ly.as_slice());
+            matmul(
+                MatMut::from_column_major_slice_mut(z, n, r),
+                Accum::Add,
+                MatRef::from_column_major_slice(l, n, r),
+                MatRef::from_column_major_slice(self.small.as_slice(), r, r),
+                0.5,
+                Par::Seq,
+            );
         }
         self.right.columns_mut(0, r).copy_from(&self.left.columns(r, r));
         self.right.columns_mut(r, r).copy_from(&self.left.columns(0, r));
