@@ -423,7 +423,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         let n = self.x.len();
         self.process.propagate(self.step, &self.x, &mut self.x_next);
         check_vector_len("process model output x_next", &self.x_next, n)?;
-        self.jac_values.fill(0.0);
+        self.jac_values.as_mut_slice().fill(0.0);
         let jac_shape = self.jac_values.shape();
         self.process.jacobian(self.step, &self.x, &mut self.jac_values);
         if self.jac_values.shape() != jac_shape {
@@ -493,7 +493,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         let h = match &self.measurement_structure {
             MeasurementStructure::Selection(indices) => Observation::Selection(indices),
             MeasurementStructure::Dense => {
-                self.h_values.fill(0.0);
+                self.h_values.as_mut_slice().fill(0.0);
                 self.measurement.jacobian(&self.x_next, &mut self.h_values);
                 if self.h_values.shape() != (m, n) {
                     return None;
@@ -658,7 +658,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         let h = match &self.measurement_structure {
             MeasurementStructure::Selection(indices) => Observation::Selection(indices),
             MeasurementStructure::Dense => {
-                self.h_values.fill(0.0);
+                self.h_values.as_mut_slice().fill(0.0);
                 self.measurement.jacobian(&self.x, &mut self.h_values);
                 if self.h_values.shape() != (m, n) {
                     return Err(EkfError::DimensionMismatch {

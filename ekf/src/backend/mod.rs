@@ -14,7 +14,7 @@
 //! | [`DenseBackend`] | forms `F`; two full products, `4 n³` flops | forms `I - K H`; two full products, `4 n³` flops |
 //! | [`StructuredBackend`] | `F₀ P` plus rank-`r` terms, lower half of `(F P) Fᵀ`: `3 n³` flops (faer), never forms `F` | `P + K Vᵀ + V Kᵀ`, lower half: `2 n² m` flops, never forms `K H` |
 //!
-//! | [`ModalBackend`] | for [`Jacobian::BlockLowRank`] `F = Λ + L Rᵀ`: `Λ P Λᵀ` on the blocks (two sweeps of `O(n² b̄)`), rank-`2r` terms `O(n² r)`, lower half | as the structured one (`H` dense in modal coordinates: `U = P Hᵀ`) |
+//! | [`ModalBackend`] | for [`Jacobian::BlockLowRank`] `F = Λ + L Rᵀ`: `W = P Λᵀ` (`O(n² b̄)`), then one sweep of the lower half (`Λ W`, `Q`, rank-`2r` terms `O(n² r)`) writing both halves | fused with the predict in `Ekf::step` ([`Backend::prior_cross_covariance`]): the same sweep with the rank-`2m` terms appended; alone, as the structured one |
 //! | [`SparseBackend`] | for [`Jacobian::SparseImplicit`]: sparse `R P`, LU solves `L⁻¹ (·)` with `n` right-hand sides, twice; never forms `Φ` | as the structured one |
 //!
 //! The sparse back end's Jacobian is the implicit step of `E η̇ = Ã η`

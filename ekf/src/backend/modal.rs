@@ -15,21 +15,26 @@
 //! ```text
 //! Y  = P R                           n × r,  n² r
 //! Z  = Λ Y + L (Rᵀ Y) / 2            n × r,  O(n (b + r))
-//! F P Fᵀ = Λ P Λᵀ + L Zᵀ + Z Lᵀ      lower half of a rank-2r update: n² r
-//! Λ P Λᵀ = Λ (P Λᵀ)                  one sweep per side: 2 × 2 blocks touch
-//!                                    two columns (rows), big blocks are one
-//!                                    faer product each
+//! F P Fᵀ = Λ P Λᵀ + L Zᵀ + Z Lᵀ      a rank-2r update: n² r for the lower half
+//! Λ P Λᵀ = Λ W,  W = P Λᵀ            W: 2 × 2 blocks combine two columns of P,
+//!                                    big blocks are one faer product each
 //! ```
 //!
 //! so no `n × n` matrix is multiplied by another: `O(n² (r + b̄))` with `b̄`
 //! the mean block size seen by a row, instead of the `3 n³` of a dense
-//! predict. The blocks of size ≤ 2 together are a tridiagonal matrix, so
-//! both sweeps are three vectorised column operations (`pulp`, AVX2 or
-//! AVX-512 picked at run time); blocks larger than 2 go to faer.
+//! predict. The rows of `W` of the blocks larger than 2 are replaced by
+//! `Λ_I W[I, :]`; then `Λ W` is tridiagonal-times-`W` on every row, and one
+//! sweep over the lower half ([`LowerSweep`], `pulp`: AVX2 or AVX-512
+//! picked at run time) adds `Q` and the rank terms and writes both halves.
 //!
-//! The update is the structured back end's rank-`2m` Joseph form (see
-//! `structured.rs`); in modal coordinates `H` is dense (`m` rows of `T`), so
-//! `U = P Hᵀ` is one `n × n` by `n × m` product.
+//! The update is fused with the predict ([`Backend::prior_cross_covariance`],
+//! [`Backend::fused_covariance`]): `U = P⁻ Hᵀ` is computed from the old `P`
+//! (`Λ (P Λᵀ Hᵀ) + [Z | L] (H [L | Z])ᵀ + Q Hᵀ`, with `Λᵀ Hᵀ` and `Q Hᵀ`
+//! kept between steps), and `P⁺ = P⁻ + K Vᵀ + V Kᵀ` (`V = K S / 2 - U`, the
+//! structured back end's rank-`2m` Joseph form) is the same sweep with the
+//! `2m` update terms appended to the `2r` predict terms, so `P⁻` is never
+//! formed. The separate `joseph_update` (for `Ekf::update` alone) is the
+//! structured back end's.
 //!
 //! Other Jacobians (dense, base plus columns, sparse implicit) are handed to
 //! the structured faer back end.
