@@ -954,9 +954,23 @@ fn innovation_covariance(h: Observation<'_>, u: &DMatrix<f64>, r: &DMatrix<f64>,
             let n = hm.ncols();
             for b in 0..m {
                 let sb = &mut s.as_mut_slice()[b * m..(b + 1) * m];
-                for (hi, &ub) in hs.chunks_exact(m).zip(&us[b * n..(b + 1) * n]) {
-                    for (o, h) in sb.iter_mut().zip(hi) {
-                        *o += h * ub;
+                let ub = &us[b * n..(b + 1) * n];
+                if m == 4 {
+                    // the sensor pairs of the paper (m = 4): one register
+                    let mut acc = [0.0f64; 4];
+                    for (hi, &u) in hs.as_chunks::<4>().0.iter().zip(ub) {
+                        for t in 0..4 {
+                            acc[t] += hi[t] * u;
+                        }
+                    }
+                    for (o, a) in sb.iter_mut().zip(acc) {
+                        *o += a;
+                    }
+                } else {
+                    for (hi, &u) in hs.chunks_exact(m).zip(ub) {
+                        for (o, h) in sb.iter_mut().zip(hi) {
+                            *o += h * u;
+                        }
                     }
                 }
             }

@@ -34,10 +34,11 @@ use rotor_model::{Rotor, TruthSettings, presets};
 const SEED: u64 = 20210503;
 /// Samples compared: to 0.8 s, 137 ms into the rub.
 const END: usize = 800;
-/// Asserted bound of the differences (measured: `paper` state 1.1e-11,
-/// P 2.0e-12, NIS 1.4e-11; `stabilised` 6.8e-11, 1.2e-10, 4.7e-10, all
-/// reached in the first 100 samples, while P0 = 1e-4 I collapses onto the
-/// measured directions).
+/// Asserted bound of the differences (measured: `paper` state 1.3e-11,
+/// P 1.9e-12, NIS 1.4e-11; `stabilised` 3.8e-11, 5.1e-11, 4.0e-11; up to
+/// 1.2e-10, 1.6e-10, 7.3e-10 with the other summation orders tried during
+/// development; reached in the first 100 samples, while P0 = 1e-4 I
+/// collapses onto the measured directions).
 const TOL: f64 = 1e-9;
 
 fn rotor() -> &'static Rotor {
