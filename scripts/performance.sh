@@ -38,7 +38,7 @@ run "$PY" python/baselines/filterpy_step.py "$OUT/paper_step.json" --repeat 3000
 log "criterion benches"
 # Only this run's numbers: the report lists every bench id it finds in these groups.
 for g in truth_paper_5s_10us truth_runups_2_threads estimator_step ekf_step lu_solve_n_rhs fmi_overhead \
-    fmu_paper_5s scenario_paper_forward_5s; do
+    fmu_paper_5s scenario_paper_forward_5s fmu_load; do
   rm -rf "target/criterion/$g"
 done
 run cargo bench -p rotor-model --bench truth -- 'truth_paper_5s_10us|truth_runups_2_threads' 2>&1 | tee "$OUT/bench_truth.txt" | grep -E '^[a-z].*time:|time:' || true

@@ -79,57 +79,77 @@ W_{N−1−j} Γ_c J_j with W_l = Φ^l Γ_c precomputed, so Λ_N = Φ^N + L Rᵀ
 the 20th, then 1e-17; only those below 1e-15 are dropped), so the correction has rank ≤ 20
 whatever the number of contact sub-steps, and the predict is the block sweeps of the
 paper step plus O(n² r) terms."""
-TRUTH_DEFAULT = "Blocked"
+TRUTH_DEFAULT = "Modal"
 SWEEP_NOTES = """`modal` is `ekf::ModalBackend` on the `rotor_model::block_diagonalize` coordinates of
 the same trapezoidal step; `sparse-banded` is the sparse back end on the band LU of
-`docs/sparse-study.md`. The modal predict is O(n²) only while the blocks stay small: on
-fine meshes the slow roots of the overdamped modes crowd within 1e-4 of −1/α = −500 1/s
-and stay coupled: the largest dense block per bending plane has 14, 26, 75, 150, 301 states
-at 8, 16, 32, 64, 128 elements (about 0.29 n; `cargo run --release -p rotor-model --example
-block_diagonal`), so at 128 elements it is O(n b²) with b ≈ 300, not O(n²)."""
+`docs/sparse-study.md`. Since session 4 `block_diagonalize` refines every block larger
+than 2 × 2 at its own scale (`BlockDiagSettings::levels`, `docs/blockdiag.md`): the slow
+roots of the overdamped modes crowd near −1/α = −500 1/s, and their individual eigenvectors
+are inaccurate at the scale of the whole matrix although most of the cluster is well
+conditioned at its own. The largest dense block per bending plane is now 10, 12, 16, 22
+states at 8, 16, 32, 64 elements (14, 26, 75, 150 before), cond(T) 137 / 172 / 748 / 7.0e3.
+At 128 elements no refinement step stays within cond ≤ 1e3 (the first one would take
+cond(T) from 630 to 7.5e4, and the filter with R = 1e-12 then diverges), so its 301-state
+block stays and the modal predict there is O(n b²) with b ≈ 300, not O(n²)."""
 WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where its time goes:
 
-- EKF `paper` step (fastest: `modal`). Callgrind of the modal step
-  (`ekf/examples/modal_step_profile`, 300 steps in contact): about 296,000 instructions per
-  step — the two 14 × 14 cluster blocks in faer ≈ 39k, the triangular rank products ≈ 50k,
-  the two symmetry mirrors ≈ 40k, P Hᵀ ≈ 13k, the block sweeps ≈ 20k, the process model
-  ≈ 23k. The ≈ 1 µs floor needs these fused into one or two sweeps of P. The modal filter
-  is opt-in (`coordinates = "modal"`), not the default: it agrees with the physical filter
-  to 9e-8 relative in the state along the paper run into contact (test
+- EKF `paper` step (fastest: `modal`). Session 4 fused the modal predict and update into
+  one pass (below); callgrind (`ekf/examples/modal_step_profile paper modal 1`, 300 steps
+  in contact) counts about 178,000 instructions per step — the sweep ≈ 74k, P⁻Hᵀ from the
+  old P ≈ 33k, the dense-block products ≈ 16k, the process model ≈ 13k. The 20× filterpy
+  goal needs about a third of that: two columns per pass in the sweep, P·G and P·R as one
+  product, and a cheaper process model are the next items. The modal filter is opt-in
+  (`coordinates = "modal"`), not the default: it agrees with the physical filter to 1.0e-7
+  relative in the state along the paper run into contact (test
   `ekf/tests/modal_equivalence.rs`, asserted 1e-6), not to 1e-12, because the per-block
-  exponentials differ from the physical one by 4.4e-12 and the filter (R = 1e-12 m²)
-  amplifies that; and the harness's estimator blocks still run `structured-faer`.
-- Truth ≥ 50× numpy and ≥ 20 run-ups/s. `Modal` is 1.1–1.5× `Blocked`: callgrind gives
-  4,038 instructions per sub-step for Modal, 4,704 for Blocked (5,047 at the start of this
-  work; carrying Ω, Ω̇, φ and the unbalance from one sub-step to the next, bit-identical).
-  What is left: the small-block kernels and the input columns, `sin_cos` (≈ 11 %), `expm1`
-  (≈ 5 %), `atan2` (≈ 5 %). Modal is opt-in: as the default, the FMU's recorded fuzz corpus
-  (forged states in the Blocked layout, which a Modal integrator refuses) no longer
-  reaches `fmi2Discard`, so the corpus has to be regenerated first.
-- The paper scenario through the FMU: callgrind of `rotorsim run --quiet --no-plots
-  paper-forward` — the estimators' steps 80.3 %, the FMU's `fmi2DoStep` 10.3 %, `Plan::new`
-  8.8 % (7.6 % packing the FMU, now at deflate level 1: 0.15 s instead of 1.0 s, the
-  archive 7.6 MB instead of 5.4 MB), everything else 0.7 %. So it follows the EKF and the
-  truth figures above.
-- Mesh sweep: the modal back end's dense cluster block (above) keeps it from 10× at 128
-  elements; deflating the nearly scalar cluster (−1/α I plus a small coupling) is not done.
+  exponentials differ from the physical one at 1e-12 and the filter (R = 1e-12 m²)
+  amplifies that, and the MHE refuses modal coordinates.
+- EKF `stabilised` / `paper` is close to the 4× limit for `modal`: the fused step made the
+  paper step cheaper than the stabilised step's process model (≈ 400k of its ≈ 767k
+  instructions: 20 sub-steps of contact Jacobians) and its low-rank set-up (≈ 140k).
+- Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (now the default) takes 3,323 instructions
+  per sub-step; its linear step with the probes 2,416, the speed profile (`expm1` + `exp`)
+  158, `atan2` of the whirl angle 142, `sin_cos` of the unbalance 138, Hermite terms,
+  inputs and bookkeeping ≈ 470. On the AVX-512 path (perf) libm is about a quarter of the
+  time. A recurrence for the unbalance's `sin_cos` and an `atan2` only when the whirl angle
+  is read would change trajectories at rounding level and the FMU's whirl outputs; not done.
+- The paper scenario through the FMU: callgrind of `fmu_paper_ekf` (6.26e9 instructions):
+  the estimator 66.9 %, the FMU's `fmi2DoStep` 29.1 %, `Plan::new` 0.5 % (4.5 % before the
+  FMU caches), CSV 1.7 %. It follows the EKF and truth figures above; with the physical
+  default coordinates the estimator is `structured-faer`, with `coordinates = "modal"`
+  (`fmu_paper_ekf_modal`) the modal back end.
+- Mesh sweep: the 301-state block at 128 elements (above). A basis built from M, K, D
+  (undamped modes, each mode's slow and fast root kept together as one 2 × 2 block) would
+  see the structure `block_diagonalize(A)` cannot; not tried.
 - Sparse solves: the band LU wins through its layout, not through fewer flops
-  (`docs/sparse-study.md`: faer 0.24's sparse solve updates right-hand sides with scalar
-  indexed operations, 0.19 flops per instruction); a band Cholesky of the Schur complement
-  (about a third of the flops) is not done.
+  (`docs/sparse-study.md`); a band Cholesky of the Schur complement is not done.
 - The machine is shared: read the ratios of one run, not the absolute times."""
-PROFILE_NOTES = """This session's profile pass, besides the truth sub-step above:
+PROFILE_NOTES = """Session 4's profile pass, besides the truth sub-step above:
 
-- FMU (`fmi_overhead`): `fmi2GetReal`/`fmi2SetReal` built a full variable description
-  (three strings) for every value reference on every call; they now check a per-process
-  table of plain data, allocate nothing per call, and `fmi2DoStep` stages its outputs in a
-  reused store and checks the finiteness of the 15 Real outputs only.
-- Harness: every FMU load scanned the 20 MB shared library byte by byte for
-  `Py_Initialize` (now `memchr::memmem`); `get_boolean` allocated a Vec per step.
-- EKF (all back ends): the gain column-wise with the same operations per row, vectorised
-  finiteness checks and mirror (bit-identical results).
-- Sparse band solve: strided loads and per-row copies (40 % of its profile), then an
-  un-inlined closure running SSE code; fixed by contiguous panels and a `WithSimd` kernel."""
+- EKF, modal back end (`ekf/examples/modal_step_profile`, callgrind): 296k → 178k
+  instructions per `paper` step, 965k → 767k per `stabilised` step. U = P⁻Hᵀ and S are
+  formed from the OLD P (U = Λ(P ΛᵀHᵀ) + the rank terms + QHᵀ), the NIS gate is decided
+  first, and then one vectorised sweep over the lower half writes P⁺ = ΛPΛᵀ + Q + a
+  rank-(2r + 2m) term — the predict and the rank-2m Joseph form of the update, rearranged,
+  nothing dropped — into both halves (no mirror pass). Whenever the fused result could
+  differ from the separate path other than by rounding (a NaN measurement, S not positive
+  definite, a non-finite result) it is discarded and predict + update run as before. Test
+  `ekf/tests/modal_fused_step.rs`: fused against separate 1.3e-11 (state) and 1.9e-12 (P),
+  asserted 1e-9, every outcome and counter identical. Smaller items: `f64::mul_add`
+  outside a SIMD dispatch compiled to a libm call (19k per step), nalgebra's element-wise
+  `fill` and small view products (24k per stabilised step).
+- Truth, Modal: every block on whole 8-row chunks (padded, no scalar tails), the small
+  blocks' three diagonals fused with their input columns in one register pass, the contact
+  columns left out while the plane's contact force is exactly zero, the probes inside the
+  same dispatch, and the contact law skipped where the node is certainly inside the
+  clearance (y² + x² < r0²(1 − 1e-10): the same (+0, +0) force). 4,140 → 3,323
+  instructions per sub-step; Blocked 4,704 → 4,606 (the contact shortcut).
+- Harness: the packed builtin FMU and its unpacked folder are cached, keyed by SHA-256 of
+  their inputs and checked (CRC-32 of every file) on each use (`cosim-harness/README.md`,
+  "FMU caches"): loading the rotor FMU 83 ms → 12 ms; `Plan::new` 4.5 % → 0.5 % of the
+  `fmu_paper_ekf` instructions.
+- Session 3 (kept): the FMI value-reference table, no allocation per get/set, the memchr
+  scan for `Py_Initialize`, the column-wise gain, the band solve's contiguous panels."""
 
 
 def main():
@@ -257,13 +277,18 @@ def main():
     w("")
     w("The fused kernel (`rotor-model/src/kernel.rs`) gives the same trajectory as the `gemv`")
     w("chain bit for bit (test `fused_products_equal_the_gemv_chain_bit_for_bit`, 77,000")
-    w("sub-steps into contact), so every rotor-model, FMU and harness test is unchanged.")
+    w("sub-steps into contact). Modal is the default linear method since session 4: it agrees")
+    w("with Blocked to 2.9e-11 / 4.2e-11 / 9.2e-11 of the largest displacement at 0.1 / 0.5 /")
+    w("0.67 s (test `rotor-model/tests/linear_methods.rs`, asserted 1e-9: cond(T) = 137 times")
+    w("the rounding of the exponentials; Blocked itself drifts 1.9e-11 from the static sag in")
+    w("0.1 s) and gives the same 5 s rub statistics to about 1e-10.")
     w("")
     w("### Regime map throughput")
     w("")
     w("`truth_runups_2_threads/<id>`: four 5 s run-ups (μ = 0.1, 0.2, 0.3, 0.5), two per")
     w("thread on the two cores — the work of one `validation::run_regime_map` cell each;")
-    w("`4_runups` with the default linear method (Blocked), `4_runups_modal` with Modal.")
+    w("`4_runups` with the default linear method (Modal since session 4, so the same code as")
+    w("`4_runups_modal`; the two differ only by noise).")
     w("")
     w("| bench id | median (4 run-ups) | run-ups per second |")
     w("|---|---:|---:|")
@@ -312,6 +337,10 @@ def main():
         GOALS.append(("FMI overhead < 1 µs per communication step", f"{ov * 1e6:.2f} µs", ov < 1e-6))
     if fmu5:
         w(f"| FMU alone, paper 5 s at 1 ms with outputs | {fmt(fmu5)} | {5 / fmu5:.1f}× real time | |")
+    for lid, what in (("unpack", "inflated into a fresh folder (`Fmu::load`)"), ("cached", "from the checked cache (`Fmu::load_cached`)")):
+        t = median_s(crit, "fmu_load", lid)
+        if t:
+            w(f"| loading the rotor FMU, {what} (`fmu_load/{lid}`) | {fmt(t)} | | |")
     paper_ekf = {}
     for sid in ids(crit, "scenario_paper_forward_5s"):
         t = median_s(crit, "scenario_paper_forward_5s", sid)
@@ -399,8 +428,9 @@ def main():
     w("sub-steps of the paper run-up, 3,000 of them in contact; valgrind reports no AVX-512,")
     w("so the fused kernel runs its AVX2 version here). Instructions executed, set-up included")
     w("(for Modal the block diagonalisation; the difference of a 0.4 s and a 0.8 s run gives")
-    w("4,038 per sub-step for Modal and 4,704 for Blocked, 5,047 for Blocked before this")
-    w("session's carry-over of Ω, Ω̇, φ and the unbalance between sub-steps):")
+    w("3,323 per sub-step for Modal — 4,140 before session 4's padded modal step, on the")
+    w("same block grouping — and 4,606 for Blocked, 5,047 before session 3's carry-over of")
+    w("Ω, Ω̇, φ and the unbalance between sub-steps):")
     w("")
     w("| linear step | instructions | per sub-step | before / this |")
     w("|---|---:|---:|---:|")
@@ -408,8 +438,8 @@ def main():
     cg_labels = (
         ("full", "full 72×72 gemv (naive)"),
         ("blocked-gemv", "two planes, gemv chain (the reference)"),
-        ("blocked", "two planes, fused kernel (default)"),
-        ("modal", "block-diagonal modal form"),
+        ("blocked", "two planes, fused kernel (default until session 4)"),
+        ("modal", "block-diagonal modal form (default)"),
     )
     for m, label in cg_labels:
         tot = callgrind_total(out / f"callgrind.{m}.top.txt")
