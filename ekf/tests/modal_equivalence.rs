@@ -19,13 +19,10 @@
 //! within `TOL` over the run to `END`; every step's outcome (updated,
 //! gated), the estimated contact decision and the work counters identical.
 
-use std::sync::OnceLock;
-
-use ekf::scenario::{TruthRun, truth_run};
 use ekf::{ContactForceEstimator, Coordinates, EstimatorSettings, ModalBackend, StepStatus, StructuredFaer};
-use rotor_model::{Rotor, TruthSettings, presets};
+mod common;
+use common::{paper_rotor as rotor, paper_truth_to_0_8s as truth};
 
-const SEED: u64 = 20210503;
 /// Samples compared: to 0.8 s, 137 ms into the rub.
 const END: usize = 800;
 /// Asserted bound of both differences (measured: state 9.2e-8 `paper`,
@@ -33,16 +30,6 @@ const END: usize = 800;
 /// and update; with the fused step, `ekf/tests/modal_fused_step.rs`:
 /// 1.0e-7, 1.5e-8; NIS 5.8e-9, 1.2e-8).
 const TOL: f64 = 1e-6;
-
-fn rotor() -> &'static Rotor {
-    static R: OnceLock<Rotor> = OnceLock::new();
-    R.get_or_init(|| Rotor::new(presets::paper()).unwrap())
-}
-
-fn truth() -> &'static TruthRun {
-    static T: OnceLock<TruthRun> = OnceLock::new();
-    T.get_or_init(|| truth_run(rotor(), TruthSettings::default(), &[2, 8], 1e-6, 1e-3, 0.8, SEED).unwrap())
-}
 
 fn nis(s: &StepStatus) -> Option<f64> {
     match s {

@@ -22,16 +22,13 @@
 //! `TOL`; every step's outcome, the work counters and the gate counters
 //! identical.
 
-use std::sync::OnceLock;
-
-use ekf::scenario::{TruthRun, truth_run};
 use ekf::{
     Backend, ContactForceEstimator, Coordinates, EstimatorSettings, Jacobian, ModalBackend, Observation, StepStatus,
 };
 use nalgebra::DMatrix;
-use rotor_model::{Rotor, TruthSettings, presets};
+mod common;
+use common::{paper_rotor as rotor, paper_truth_to_0_8s as truth};
 
-const SEED: u64 = 20210503;
 /// Samples compared: to 0.8 s, 137 ms into the rub.
 const END: usize = 800;
 /// Asserted bound of the differences (measured: `paper` state 1.3e-11,
@@ -40,16 +37,6 @@ const END: usize = 800;
 /// development; reached in the first 100 samples, while P0 = 1e-4 I
 /// collapses onto the measured directions).
 const TOL: f64 = 1e-9;
-
-fn rotor() -> &'static Rotor {
-    static R: OnceLock<Rotor> = OnceLock::new();
-    R.get_or_init(|| Rotor::new(presets::paper()).unwrap())
-}
-
-fn truth() -> &'static TruthRun {
-    static T: OnceLock<TruthRun> = OnceLock::new();
-    T.get_or_init(|| truth_run(rotor(), TruthSettings::default(), &[2, 8], 1e-6, 1e-3, 0.8, SEED).unwrap())
-}
 
 /// `ModalBackend` without its fused path (the trait's default
 /// `prior_cross_covariance` returns `false`).

@@ -460,10 +460,15 @@ fn finish(
     }
     // merge the blocks that the computed T⁻¹AT still couples
     let (merged, residual) = merge_coupled(&lambda_full, &floor, blocks, settings.max_coupling);
-    let order: Vec<usize> = merged
-        .iter()
-        .flat_map(|g| g.iter().flat_map(|&b| blocks[b].clone()))
-        .collect();
+    // (plain loops: a nested `flat_map` over `Range`s compiles, in release, to
+    // a branch on the unused half of an `Option<Range>` that valgrind reports
+    // as a conditional jump on uninitialised stack memory — c_host_valgrind)
+    let mut order: Vec<usize> = Vec::with_capacity(n);
+    for g in &merged {
+        for &b in g {
+            order.extend(blocks[b].clone());
+        }
+    }
     let t = DMatrix::from_fn(n, n, |i, j| t[(i, order[j])]);
     let t_inv = DMatrix::from_fn(n, n, |i, j| t_inv[(order[i], j)]);
     let lambda_full = DMatrix::from_fn(n, n, |i, j| lambda_full[(order[i], order[j])]);

@@ -4,6 +4,10 @@
 use ekf::samples::{BilinearProcess, JacobianForm, RandomProblem};
 use ekf::{Backend, Ekf, FilterSetup, LinearMeasurement, MeasurementModel, SelectionMeasurement};
 use nalgebra::{DMatrix, DVector};
+use rotor_model::{Rotor, TruthSettings, presets};
+use std::sync::OnceLock;
+
+use ekf::scenario::{TruthRun, truth_run};
 
 /// How the measurement model is declared: the same `H`, two code paths.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,4 +92,32 @@ impl Textbook {
         self.p = &a * &self.p * a.transpose() + &k * &self.r * k.transpose();
         (nu.transpose() * s_inv * nu)[(0, 0)]
     }
+}
+
+/// The measurement-noise seed of [`paper_truth_to_0_8s`].
+pub const PAPER_SEED: u64 = 20210503;
+
+/// The paper's rotor (`presets::paper`), built once per test binary.
+pub fn paper_rotor() -> &'static Rotor {
+    static R: OnceLock<Rotor> = OnceLock::new();
+    R.get_or_init(|| Rotor::new(presets::paper()).unwrap())
+}
+
+/// The paper's forward run-up to 0.8 s (137 ms into the rub) on the default
+/// truth settings: sensors at nodes 2 and 8, σ = 1e-6 m, 1 ms samples,
+/// noise seed [`PAPER_SEED`]. Built once per test binary.
+pub fn paper_truth_to_0_8s() -> &'static TruthRun {
+    static T: OnceLock<TruthRun> = OnceLock::new();
+    T.get_or_init(|| {
+        truth_run(
+            paper_rotor(),
+            TruthSettings::default(),
+            &[2, 8],
+            1e-6,
+            1e-3,
+            0.8,
+            PAPER_SEED,
+        )
+        .unwrap()
+    })
 }
