@@ -32,8 +32,15 @@ fn main() -> anyhow::Result<()> {
         },
     )?;
     let steps = sim.advance_to(end);
+    // the bits of the end state, to compare two builds (a change that is
+    // meant to be bit for bit the same must print the same line)
+    let digest = sim
+        .state()
+        .iter()
+        .chain([sim.whirl_angle(), sim.phi()].iter())
+        .fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());
     println!(
-        "{linear:?}: {steps} sub-steps, {} in contact, whirl angle {:.6} rad",
+        "{linear:?}: {steps} sub-steps, {} in contact, whirl angle {:.6} rad, state digest {digest:016x}",
         sim.contact_steps()[0],
         sim.whirl_angle()
     );
