@@ -21,9 +21,11 @@ mod packed;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The packed library and the compiled host, in a directory of their own.
-fn setup(name: &str) -> (PathBuf, PathBuf) {
-    let (dir, fmu) = packed::pack_fmu(&format!("c_host_{name}"));
+/// The packed library and the compiled host, in a directory of their own (removed when
+/// the returned `TempDir` is dropped).
+fn setup(name: &str) -> (tempfile::TempDir, PathBuf, PathBuf) {
+    let (tmp, fmu) = packed::pack_fmu(&format!("c_host_{name}"));
+    let dir = tmp.path();
     let mut zip = zip::ZipArchive::new(std::fs::File::open(&fmu).unwrap()).unwrap();
     let mut so = zip.by_name("binaries/linux64/RotorContact.so").unwrap();
     let lib = dir.join("RotorContact.so");
@@ -38,7 +40,7 @@ fn setup(name: &str) -> (PathBuf, PathBuf) {
         .output()
         .unwrap_or_else(|e| panic!("cannot run gcc: {e}"));
     assert!(out.status.success(), "gcc: {}", String::from_utf8_lossy(&out.stderr));
-    (lib, host)
+    (tmp, lib, host)
 }
 
 fn text(out: &Output) -> String {
@@ -61,7 +63,7 @@ fn native(host: &Path, lib: &Path, args: &[&str]) -> Output {
 
 #[test]
 fn the_c_host_runs_the_packed_fmu_and_the_heap_stays_flat() {
-    let (lib, host) = setup("native");
+    let (_dir, lib, host) = setup("native");
     let out = native(&host, &lib, &["10000", "20"]);
     let text = text(&out);
     assert!(out.status.success(), "host failed:\n{text}");
@@ -82,7 +84,7 @@ fn summary<'a>(log: &'a str, key: &str) -> &'a str {
 
 #[test]
 fn the_c_host_is_clean_under_valgrind_over_10000_cycles() {
-    let (lib, host) = setup("valgrind");
+    let (_dir, lib, host) = setup("valgrind");
     let out = Command::new("valgrind")
         .args([
             "--leak-check=full",
@@ -122,7 +124,7 @@ fn the_c_host_is_clean_under_valgrind_over_10000_cycles() {
 
 #[test]
 fn each_unload_of_the_library_releases_all_its_heap() {
-    let (lib, host) = setup("reload");
+    let (_dir, lib, host) = setup("reload");
     let out = native(&host, &lib, &["0", "0", "reload=20"]);
     let text = text(&out);
     assert!(out.status.success(), "host failed:\n{text}");

@@ -176,9 +176,14 @@ fn check_archive(fmu: &Path, dir: &Path) {
 #[test]
 fn fmpy_validates_simulates_and_wraps_the_fmu() {
     let python = venv_python();
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("fmpy-crosscheck");
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    // A fresh folder per run (removed at the end): two runs at once (two cargo
+    // invocations, two checkouts sharing a target folder) must not write into each other's
+    // FMU and CSV files.
+    let tmp = tempfile::Builder::new()
+        .prefix("fmpy-crosscheck-")
+        .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
+        .unwrap();
+    let dir = tmp.path();
     let fmu = dir.join("RotorContact.fmu");
 
     let printed = run(Command::new(env!("CARGO_BIN_EXE_pack-fmu")).arg("--out").arg(&fmu));
@@ -187,14 +192,14 @@ fn fmpy_validates_simulates_and_wraps_the_fmu() {
         "pack-fmu did not print the path: {printed}"
     );
 
-    check_archive(&fmu, &dir);
+    check_archive(&fmu, dir);
 
     let fmpy = python.with_file_name("fmpy");
     let validated = run(Command::new(&fmpy).arg("validate").arg(&fmu));
     assert!(validated.contains("No problems found"), "{validated}");
 
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fmpy_check.py");
-    eprintln!("{}", run(Command::new(&python).arg(&script).arg(&fmu).arg(&dir)));
+    eprintln!("{}", run(Command::new(&python).arg(&script).arg(&fmu).arg(dir)));
 
     let (t1, fmpy_1ms) = read_csv(&dir.join("fmpy_1ms.csv"));
     assert_eq!(t1.len(), 5001);

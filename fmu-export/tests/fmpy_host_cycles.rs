@@ -32,9 +32,9 @@ fn script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fmpy_valgrind.py")
 }
 
-fn packed(name: &str) -> PathBuf {
-    let (_, fmu) = packed::pack_fmu(&format!("fmpy_host_{name}"));
-    fmu
+/// The packed FMU in a directory of its own (removed when the `TempDir` is dropped).
+fn packed(name: &str) -> (tempfile::TempDir, PathBuf) {
+    packed::pack_fmu(&format!("fmpy_host_{name}"))
 }
 
 fn run(cmd: &mut Command) -> String {
@@ -50,7 +50,7 @@ fn run(cmd: &mut Command) -> String {
 
 #[test]
 fn fmpy_loads_instantiates_frees_and_unloads_the_fmu_2000_times_in_flat_memory() {
-    let fmu = packed("native");
+    let (_dir, fmu) = packed("native");
     let text = run(Command::new(venv_python())
         .arg(script())
         .arg("run")
@@ -78,7 +78,7 @@ fn fmpy_loads_instantiates_frees_and_unloads_the_fmu_2000_times_in_flat_memory()
 #[test]
 #[ignore = "about a minute under valgrind; run on demand (docs/reliability.md)"]
 fn fmpy_as_host_is_clean_under_valgrind() {
-    let fmu = packed("valgrind");
+    let (_dir, fmu) = packed("valgrind");
     let xml = fmu.with_file_name("valgrind.xml");
     let mut cmd = Command::new("valgrind");
     cmd.args([

@@ -1,15 +1,21 @@
 //! Test helper: `RotorContact.fmu` packed by the `pack-fmu` binary into a
 //! directory of the test's own.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
-/// Packs the FMU into `CARGO_TARGET_TMPDIR/<dir_name>/RotorContact.fmu` and
-/// returns (directory, FMU path).
-pub fn pack_fmu(dir_name: &str) -> (PathBuf, PathBuf) {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(dir_name);
-    std::fs::create_dir_all(&dir).unwrap();
-    let fmu = dir.join("RotorContact.fmu");
+/// Packs the FMU into a fresh directory `CARGO_TARGET_TMPDIR/<dir_name>-XXXXXX`
+/// (unique per call, so that two runs of the same test, from two cargo
+/// invocations or two checkouts sharing a target folder, never write into
+/// each other's files) and returns (directory, FMU path). The directory is
+/// removed when the returned `TempDir` is dropped: keep it alive while the
+/// FMU is in use.
+pub fn pack_fmu(dir_name: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("{dir_name}-"))
+        .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
+        .unwrap();
+    let fmu = dir.path().join("RotorContact.fmu");
     let out = Command::new(env!("CARGO_BIN_EXE_pack-fmu"))
         .arg("--out")
         .arg(&fmu)
