@@ -81,18 +81,9 @@ pub(crate) struct ModalLinear {
 
 #[derive(Debug, Clone)]
 struct Comp {
-    /// Padded slots of the small (1×1, 2×2) blocks: start and length (a
-    /// multiple of 8, 0 if there are none).
-    small_start: usize,
-    small_len: usize,
-    /// Diagonal, sub- and super-diagonal of the small blocks' Φ (zeros in
-    /// the padding and between blocks), `small_len` each.
-    d: Vec<f64>,
-    l: Vec<f64>,
-    u: Vec<f64>,
-    /// Input columns on the small blocks, column-major, `small_len` rows.
-    g_small: Vec<f64>,
-    dense: Vec<Dense>,
+    /// The component's rows, group by group (the small blocks first, then
+    /// each dense block).
+    groups: Vec<Group>,
     /// Columns of u₀ (not contact) and of c_hi that are not zero on the
     /// component, then its contact columns of u₀.
     u0_cols: Vec<usize>,
@@ -106,7 +97,59 @@ impl Comp {
     }
 }
 
+/// Up to [`MAX_GROUP`] chunks of 8 rows of one segment, accumulated in
+/// registers together, with their columns stored contiguously: column j
+/// is `data[j G .. (j + 1) G]`, G = `chunks` (so the step reads every
+/// column as one `[[f64; 8]; G]`, without index arithmetic or bounds
+/// checks per column).
 #[derive(Debug, Clone)]
+struct Group {
+    /// Number of chunks G (1..=MAX_GROUP).
+    chunks: usize,
+    /// First padded slot of the rows.
+    slot: usize,
+    kind: Kind,
+    /// Tri: the diagonal, sub- and super-diagonal, then the component's
+    /// input columns; Dense: the columns of Φ_b, then the input columns.
+    data: Vec<[f64; LANES]>,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Kind {
+    /// Rows of the 1×1 and 2×2 blocks: y_i = (d_i z_i + l_i z_(i−1)) + u_i z_(i+1) + …
+    Tri,
+    /// Rows of the dense block on the padded slots `z_start .. z_start + z_len`.
+    Dense { z_start: usize, z_len: usize },
+}
+
+/// The groups of a segment of `rows` padded rows starting at `slot`, from
+/// its columns (each `rows` long).
+fn groups_of(slot: usize, rows: usize, kind: Kind, cols: &[&[f64]]) -> Vec<Group> {
+    let chunks = rows / LANES;
+    let mut out = Vec::new();
+    let mut c0 = 0;
+    while c0 < chunks {
+        let g = (chunks - c0).min(MAX_GROUP);
+        let mut data = Vec::with_capacity(g * cols.len());
+        for col in cols {
+            for ci in c0..c0 + g {
+                let mut chunk = [0.0; LANES];
+                chunk.copy_from_slice(&col[ci * LANES..(ci + 1) * LANES]);
+                data.push(chunk);
+            }
+        }
+        out.push(Group {
+            chunks: g,
+            slot: slot + c0 * LANES,
+            kind,
+            data,
+        });
+        c0 += g;
+    }
+    out
+}
+
+/// A dense block during the set-up.
 struct Dense {
     /// First padded slot, number of coordinates, padded length.
     start: usize,
@@ -292,14 +335,23 @@ impl ModalLinear {
                     }
                 })
                 .collect();
+            let dense: Vec<Dense> = dense;
+            let mut groups = Vec::new();
+            if small_len > 0 {
+                let mut cols: Vec<&[f64]> = vec![&d, &l, &u];
+                cols.extend(g_small.chunks_exact(small_len));
+                groups.extend(groups_of(*small_slot, small_len, Kind::Tri, &cols));
+            }
+            for b in &dense {
+                let kind = Kind::Dense {
+                    z_start: b.start,
+                    z_len: b.len,
+                };
+                let cols: Vec<&[f64]> = b.m.chunks_exact(b.ld).collect();
+                groups.extend(groups_of(b.start, b.ld, kind, &cols));
+            }
             comps.push(Comp {
-                small_start: *small_slot,
-                small_len,
-                d,
-                l,
-                u,
-                g_small,
-                dense,
+                groups,
                 u0_cols,
                 hi_cols,
                 contact_cols: comp_contact,
@@ -469,11 +521,15 @@ impl pulp::WithSimd for StepOp<'_> {
             }
             // while the contact forces are zero their columns add ±0: left out
             let w = &w_in[..if touching { c.n_in() } else { n1 }];
-            if c.small_len > 0 {
-                small_step(c, z, w, next);
-            }
-            for b in &c.dense {
-                dense_step(b, z, w, next);
+            for g in &c.groups {
+                match g.chunks {
+                    1 => group::<1>(g, z, w, next),
+                    2 => group::<2>(g, z, w, next),
+                    3 => group::<3>(g, z, w, next),
+                    4 => group::<4>(g, z, w, next),
+                    5 => group::<5>(g, z, w, next),
+                    _ => group::<MAX_GROUP>(g, z, w, next),
+                }
             }
         }
         for (v, &i) in probe_vals.iter_mut().zip(probe_coords) {
@@ -483,106 +539,77 @@ impl pulp::WithSimd for StepOp<'_> {
     }
 }
 
-/// The small blocks of a component, group by group of chunks.
+/// The rows of one group: three diagonals (Tri) or Φ_b z_b column by
+/// column (Dense), then the input columns, in registers; stored whole.
+/// The order of the operations is the one of the module docs:
+/// ((d z + l z₋) + u z₊) + g₀ w₀ + … and ((φ₀ z₀ + φ₁ z₁) + …) + g₀ w₀ + ….
 #[inline(always)]
-fn small_step(c: &Comp, z: &[f64], w: &[f64], next: &mut [f64]) {
-    let chunks = c.small_len / LANES;
-    let mut c0 = 0;
-    while c0 < chunks {
-        let g = (chunks - c0).min(MAX_GROUP);
-        match g {
-            1 => small_group::<1>(c, c0, z, w, next),
-            2 => small_group::<2>(c, c0, z, w, next),
-            3 => small_group::<3>(c, c0, z, w, next),
-            4 => small_group::<4>(c, c0, z, w, next),
-            5 => small_group::<5>(c, c0, z, w, next),
-            _ => small_group::<MAX_GROUP>(c, c0, z, w, next),
-        }
-        c0 += g;
-    }
-}
-
-/// Rows `8 c0 .. 8 (c0 + G)` of the small blocks: three diagonals, then
-/// the input columns, in registers; stored whole.
-#[inline(always)]
-fn small_group<const G: usize>(c: &Comp, c0: usize, z: &[f64], w: &[f64], next: &mut [f64]) {
-    let r0 = c0 * LANES;
+fn group<const G: usize>(g: &Group, z: &[f64], w: &[f64], next: &mut [f64]) {
     let span = G * LANES;
-    let s = c.small_start + r0;
-    let (zc, zm, zp) = (&z[s..s + span], &z[s - 1..s - 1 + span], &z[s + 1..s + 1 + span]);
-    let (d, l, u) = (&c.d[r0..r0 + span], &c.l[r0..r0 + span], &c.u[r0..r0 + span]);
+    let s = g.slot;
+    let cols = g.data.as_chunks::<G>().0;
     let mut acc = [[0.0f64; LANES]; G];
-    for (ci, a) in acc.iter_mut().enumerate() {
-        for (k, v) in a.iter_mut().enumerate() {
-            let i = ci * LANES + k;
-            *v = d[i] * zc[i] + l[i] * zm[i] + u[i] * zp[i];
+    let inputs = match g.kind {
+        Kind::Tri => {
+            let zc = chunks::<G>(&z[s..s + span]);
+            let zm = chunks::<G>(&z[s - 1..s - 1 + span]);
+            let zp = chunks::<G>(&z[s + 1..s + 1 + span]);
+            // d z, then + l z₋, then + u z₊: three passes, each one
+            // vectorised operation per chunk (the three products in one
+            // expression were compiled to scalar code)
+            for ((a, d), z) in acc.iter_mut().zip(&cols[0]).zip(zc) {
+                for k in 0..LANES {
+                    a[k] = d[k] * z[k];
+                }
+            }
+            multiply_add(&mut acc, &cols[1], zm);
+            multiply_add(&mut acc, &cols[2], zp);
+            &cols[3..]
         }
+        Kind::Dense { z_start, z_len } => {
+            let zb = &z[z_start..z_start + z_len];
+            let (phi, inputs) = cols.split_at(z_len);
+            for (a, c) in acc.iter_mut().zip(&phi[0]) {
+                for k in 0..LANES {
+                    a[k] = c[k] * zb[0];
+                }
+            }
+            for (col, &zj) in phi[1..].iter().zip(&zb[1..]) {
+                accumulate(&mut acc, col, zj);
+            }
+            inputs
+        }
+    };
+    for (col, &wj) in inputs.iter().zip(w) {
+        accumulate(&mut acc, col, wj);
     }
-    for (j, &wj) in w.iter().enumerate() {
-        let off = j * c.small_len + r0;
-        accumulate(&mut acc, &c.g_small[off..off + span], wj);
+    for (y, a) in next[s..s + span].as_chunks_mut::<LANES>().0.iter_mut().zip(&acc) {
+        *y = *a;
     }
-    store(&acc, &mut next[s..s + span]);
 }
 
-/// One dense block, group by group of chunks.
+/// `x` (8 G values) as G chunks.
 #[inline(always)]
-fn dense_step(b: &Dense, z: &[f64], w: &[f64], next: &mut [f64]) {
-    let chunks = b.ld / LANES;
-    let mut c0 = 0;
-    while c0 < chunks {
-        let g = (chunks - c0).min(MAX_GROUP);
-        match g {
-            1 => dense_group::<1>(b, c0, z, w, next),
-            2 => dense_group::<2>(b, c0, z, w, next),
-            3 => dense_group::<3>(b, c0, z, w, next),
-            4 => dense_group::<4>(b, c0, z, w, next),
-            5 => dense_group::<5>(b, c0, z, w, next),
-            _ => dense_group::<MAX_GROUP>(b, c0, z, w, next),
-        }
-        c0 += g;
-    }
-}
-
-/// Rows `8 c0 .. 8 (c0 + G)` of a dense block: Φ_b z_b column by column,
-/// then the input columns, in registers; stored whole.
-#[inline(always)]
-fn dense_group<const G: usize>(b: &Dense, c0: usize, z: &[f64], w: &[f64], next: &mut [f64]) {
-    let r0 = c0 * LANES;
-    let span = G * LANES;
-    let zb = &z[b.start..b.start + b.len];
-    let mut acc = [[0.0f64; LANES]; G];
-    let first = &b.m[r0..r0 + span];
-    for (ci, a) in acc.iter_mut().enumerate() {
-        for (k, v) in a.iter_mut().enumerate() {
-            *v = first[ci * LANES + k] * zb[0];
-        }
-    }
-    for (j, &zj) in zb.iter().enumerate().skip(1) {
-        let off = j * b.ld + r0;
-        accumulate(&mut acc, &b.m[off..off + span], zj);
-    }
-    for (j, &wj) in w.iter().enumerate() {
-        let off = (b.len + j) * b.ld + r0;
-        accumulate(&mut acc, &b.m[off..off + span], wj);
-    }
-    let s = b.start + r0;
-    store(&acc, &mut next[s..s + span]);
+fn chunks<const G: usize>(x: &[f64]) -> &[[f64; LANES]; G] {
+    x.as_chunks::<LANES>().0.try_into().expect("G chunks")
 }
 
 #[inline(always)]
-fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[f64], wj: f64) {
-    for (ci, a) in acc.iter_mut().enumerate() {
-        for (k, v) in a.iter_mut().enumerate() {
-            *v += col[ci * LANES + k] * wj;
+fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[[f64; LANES]; G], wj: f64) {
+    for (a, c) in acc.iter_mut().zip(col) {
+        for k in 0..LANES {
+            a[k] += c[k] * wj;
         }
     }
 }
 
+/// acc += x ∘ z, element by element.
 #[inline(always)]
-fn store<const G: usize>(acc: &[[f64; LANES]; G], y: &mut [f64]) {
-    for (ci, a) in acc.iter().enumerate() {
-        y[ci * LANES..(ci + 1) * LANES].copy_from_slice(a);
+fn multiply_add<const G: usize>(acc: &mut [[f64; LANES]; G], x: &[[f64; LANES]; G], z: &[[f64; LANES]; G]) {
+    for ((a, x), z) in acc.iter_mut().zip(x).zip(z) {
+        for k in 0..LANES {
+            a[k] += x[k] * z[k];
+        }
     }
 }
 
