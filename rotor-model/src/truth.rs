@@ -135,11 +135,17 @@ pub struct TruthIntegrator {
     state: TruthState,
     q: DVector<f64>,
     scratch: LinearScratch,
-    /// Physical indices of the probed coordinates, each once.
+    /// Physical indices of the probed coordinates (the displacements the
+    /// step computes with the new state), each once.
     probe_coords: Vec<usize>,
-    /// Per contact plane [y, x, vy, vx], then the monitor node [y, x]: the
-    /// slot in `probe_coords` / `probe_vals`.
+    /// Per contact plane [y, x], then the monitor node [y, x]: the slot in
+    /// `probe_coords` / `probe_vals`.
     probes: Vec<usize>,
+    /// Per contact plane, the physical indices of the node's velocities
+    /// [ẏ, ẋ]: computed only when the contact law needs them (the node is
+    /// not clearly inside the clearance), with the same function as the
+    /// probes (`Linear::coordinate`), so the same bits.
+    velocity_coords: Vec<[usize; 2]>,
     /// Values of `probe_coords` at the current grid point.
     probe_vals: Vec<f64>,
     monitor: usize,
@@ -216,7 +222,7 @@ impl TruthIntegrator {
         let n = rotor.n_dof();
         let mut probe_index = Vec::new();
         for c in &cfg.contacts {
-            probe_index.extend([dof_y(c.node), dof_x(c.node), n + dof_y(c.node), n + dof_x(c.node)]);
+            probe_index.extend([dof_y(c.node), dof_x(c.node)]);
         }
         probe_index.extend([dof_y(monitor), dof_x(monitor)]);
         let mut probe_coords: Vec<usize> = Vec::new();
@@ -256,6 +262,11 @@ impl TruthIntegrator {
             probe_vals: vec![0.0; probe_coords.len()],
             probe_coords,
             probes,
+            velocity_coords: cfg
+                .contacts
+                .iter()
+                .map(|c| [n + dof_y(c.node), n + dof_x(c.node)])
+                .collect(),
             monitor,
             carry: Carry::none(cfg.unbalance.len()),
         };
@@ -565,7 +576,7 @@ impl TruthIntegrator {
     }
 
     fn monitor_yx(&self) -> (f64, f64) {
-        let p = 4 * self.rotor.config().contacts.len();
+        let p = 2 * self.rotor.config().contacts.len();
         (self.probe(p), self.probe(p + 1))
     }
 
@@ -628,17 +639,19 @@ impl TruthIntegrator {
         }
         let t_now = self.settings.start_time + k as f64 * h;
         for (i, c) in cfg.contacts.iter().enumerate() {
-            let m = NodeMotion {
-                y: self.probe(4 * i),
-                x: self.probe(4 * i + 1),
-                vy: self.probe(4 * i + 2),
-                vx: self.probe(4 * i + 3),
-            };
+            let (y, x) = (self.probe(2 * i), self.probe(2 * i + 1));
             let [ks, mu] = self.state.contact_params[i];
-            let f = if clearly_inside(m.y, m.x, c.clearance) {
+            let f = if clearly_inside(y, x, c.clearance) {
                 // what `contact_force` returns for these fields without contact
                 ContactForce::default()
             } else {
+                let [iy, ix] = self.velocity_coords[i];
+                let m = NodeMotion {
+                    y,
+                    x,
+                    vy: self.linear.coordinate(iy, &self.q),
+                    vx: self.linear.coordinate(ix, &self.q),
+                };
                 contact_force(c, m, omega0, ks, mu)
             };
             if f.in_contact {
