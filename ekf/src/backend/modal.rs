@@ -24,8 +24,10 @@
 //! the mean block size seen by a row, instead of the `3 n³` of a dense
 //! predict. The rows of `W` of the blocks larger than 2 are replaced by
 //! `Λ_I W[I, :]`; then `Λ W` is tridiagonal-times-`W` on every row, and one
-//! sweep over the lower half ([`LowerSweep`], `pulp`: AVX2 or AVX-512
-//! picked at run time) adds `Q` and the rank terms and writes both halves.
+//! sweep over the lower half adds `Q` and the rank terms and writes both
+//! halves: in tiles of 4 columns with the mirror transposed in registers
+//! where AVX2 and FMA are available ([`TileSweep`]), otherwise column by
+//! column ([`LowerSweep`], `pulp`), the same values bit for bit.
 //!
 //! The update is fused with the predict ([`Backend::prior_cross_covariance`],
 //! [`Backend::fused_covariance`]): `U = P⁻ Hᵀ` is computed from the old `P`
@@ -389,6 +391,20 @@ impl pulp::WithSimd for LowerSweep<'_> {
     }
 }
 
+/// `out ←` the sweep of [`LowerSweep`]: by [`TileSweep`] where AVX2 and
+/// FMA are available, otherwise column by column (the same values).
+fn lower_sweep(inputs: SweepInputs<'_>, out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        simd.vectorize(
+            #[inline(always)]
+            || TileSweep { simd, inputs, out }.run(),
+        );
+        return;
+    }
+    pulp::Arch::new().dispatch(LowerSweep { inputs, out });
+}
+
 /// Rows `i0 .. i0 + R` of column `j` of [`LowerSweep`], and their mirror
 /// in row `j`.
 #[inline(always)]
@@ -421,6 +437,245 @@ fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, out: &m
     out[j * n + i0..j * n + i0 + R].copy_from_slice(&acc);
     for (t, v) in acc.iter().enumerate() {
         out[(i0 + t) * n + j] = *v;
+    }
+}
+
+/// The sweep of [`LowerSweep`] in tiles of 4 columns (AVX2 and FMA, the
+/// `x86-64-v3` level, on every x86-64 CPU that has them): the same chain of
+/// fused multiply–adds for every entry, in the same order, so the result is
+/// bit for bit that of [`LowerSweep`] (unit test
+/// `tile_sweep_equals_the_column_sweep`).
+///
+/// Columns `j0 .. j0 + 4` (`j0` a multiple of 4) go in tiles of 4 columns
+/// by 8 or 4 rows held in registers: each rank term costs one broadcast of
+/// `B[j, c]` per column and one FMA per 4 entries, and the tile is stored
+/// once as 4 columns into the lower half and once, transposed in registers
+/// (`unpacklo/hi`, `permute2f128`), as rows into the upper half, instead of
+/// one scalar store per entry. The diagonal tile (rows `j0 .. j0 + 4`) is
+/// blended with its transpose so that its upper entries are the mirrors of
+/// its lower ones. The last 1–3 rows of a column group are a 4-row tile
+/// ending at row `n - 1` (recomputing the same values) where that stays
+/// below the diagonal tile; what is left (the last `n mod 4` columns, and
+/// the rows below the last group's diagonal tile) goes entry by entry.
+#[cfg(target_arch = "x86_64")]
+struct TileSweep<'a> {
+    simd: pulp::x86::V3,
+    inputs: SweepInputs<'a>,
+    out: &'a mut [f64],
+}
+
+#[cfg(target_arch = "x86_64")]
+mod tile {
+    use core::arch::x86_64::__m256d;
+    use pulp::bytemuck::cast;
+    use pulp::x86::V3;
+
+    /// The operands of one column group `j0 .. j0 + 4`, sliced once per
+    /// group so that the bounds checks of a tile are the same for its four
+    /// columns (and merged by the compiler): `diag`, `sub`, `sup` and the
+    /// columns of `Q` have length `n`, those of the padded `W` `n + 2`.
+    pub(super) struct Group<'a> {
+        pub(super) j0: usize,
+        pub(super) diag: &'a [f64],
+        pub(super) sub: &'a [f64],
+        pub(super) sup: &'a [f64],
+        pub(super) w: [&'a [f64]; 4],
+        pub(super) q: [&'a [f64]; 4],
+        pub(super) a: &'a [f64],
+        pub(super) b: &'a [f64],
+        pub(super) n: usize,
+    }
+
+    /// Four consecutive slices of length `len` from `start`.
+    #[inline(always)]
+    pub(super) fn four(v: &[f64], start: usize, len: usize) -> [&[f64]; 4] {
+        let v = &v[start..start + 4 * len];
+        let (c0, v) = v.split_at(len);
+        let (c1, v) = v.split_at(len);
+        let (c2, v) = v.split_at(len);
+        [c0, c1, c2, &v[..len]]
+    }
+
+    /// As [`four`], mutable.
+    #[inline(always)]
+    pub(super) fn four_mut(v: &mut [f64], start: usize, len: usize) -> [&mut [f64]; 4] {
+        let v = &mut v[start..start + 4 * len];
+        let (c0, v) = v.split_at_mut(len);
+        let (c1, v) = v.split_at_mut(len);
+        let (c2, v) = v.split_at_mut(len);
+        [c0, c1, c2, &mut v[..len]]
+    }
+
+    #[inline(always)]
+    fn load(v: &[f64], at: usize) -> __m256d {
+        let a: [f64; 4] = v[at..at + 4].try_into().expect("4 entries");
+        cast(a)
+    }
+
+    #[inline(always)]
+    fn store(v: &mut [f64], at: usize, x: __m256d) {
+        let a: [f64; 4] = cast(x);
+        v[at..at + 4].copy_from_slice(&a);
+    }
+
+    /// `[x0 x1 x2 x3]ᵀ`: lane `t` of result `r` is lane `r` of `x_t`.
+    #[inline(always)]
+    fn transpose(simd: V3, x: [__m256d; 4]) -> [__m256d; 4] {
+        let avx = simd.avx;
+        let t0 = avx._mm256_unpacklo_pd(x[0], x[1]);
+        let t1 = avx._mm256_unpackhi_pd(x[0], x[1]);
+        let t2 = avx._mm256_unpacklo_pd(x[2], x[3]);
+        let t3 = avx._mm256_unpackhi_pd(x[2], x[3]);
+        [
+            avx._mm256_permute2f128_pd::<0x20>(t0, t2),
+            avx._mm256_permute2f128_pd::<0x20>(t1, t3),
+            avx._mm256_permute2f128_pd::<0x31>(t0, t2),
+            avx._mm256_permute2f128_pd::<0x31>(t1, t3),
+        ]
+    }
+
+    /// Entries `(i0 + 4 v + t, j0 + c)`, `v < V`, `t < 4`, `c < 4`, as
+    /// `acc[c][v]`, each by the chain of [`super::sweep_rows`].
+    #[inline(always)]
+    fn compute<const V: usize>(simd: V3, g: &Group<'_>, i0: usize) -> [[__m256d; V]; 4] {
+        let (n, j0, fma, avx) = (g.n, g.j0, simd.fma, simd.avx);
+        let zero = avx._mm256_setzero_pd();
+        let rows = i0..i0 + 4 * V;
+        let (dg, lo, up) = (&g.diag[rows.clone()], &g.sub[rows.clone()], &g.sup[rows]);
+        let (mut d, mut l, mut u) = ([zero; V], [zero; V], [zero; V]);
+        for v in 0..V {
+            d[v] = load(dg, 4 * v);
+            l[v] = load(lo, 4 * v);
+            u[v] = load(up, 4 * v);
+        }
+        let mut acc = [[zero; V]; 4];
+        for (c, accc) in acc.iter_mut().enumerate() {
+            // padded column: W[i, j] at 1 + i, so wc[t] = W[i0 - 1 + t, j]
+            let wc = &g.w[c][i0..i0 + 4 * V + 2];
+            let qc = &g.q[c][i0..i0 + 4 * V];
+            for (v, x) in accc.iter_mut().enumerate() {
+                let (wm, w0, wp) = (load(wc, 4 * v), load(wc, 4 * v + 1), load(wc, 4 * v + 2));
+                let y = fma._mm256_fmadd_pd(d[v], w0, load(qc, 4 * v));
+                *x = fma._mm256_fmadd_pd(u[v], wp, fma._mm256_fmadd_pd(l[v], wm, y));
+            }
+        }
+        for (ac, bc) in g.a.chunks_exact(n).zip(g.b.chunks_exact(n)) {
+            let mut a = [zero; V];
+            let ac = &ac[i0..i0 + 4 * V];
+            for (v, x) in a.iter_mut().enumerate() {
+                *x = load(ac, 4 * v);
+            }
+            let b: &[f64; 4] = bc[j0..j0 + 4].try_into().expect("4 columns");
+            for (accc, &bj) in acc.iter_mut().zip(b) {
+                let bj = avx._mm256_set1_pd(bj);
+                for (x, av) in accc.iter_mut().zip(&a) {
+                    *x = fma._mm256_fmadd_pd(*av, bj, *x);
+                }
+            }
+        }
+        acc
+    }
+
+    /// A tile strictly below the diagonal: `4 V` rows of the 4 lower
+    /// columns `cols`, and the mirror rows in `right` (the columns from
+    /// `j0 + 4` on: row `i`'s upper entries at `(i - j0 - 4) n + j0`).
+    #[inline(always)]
+    pub(super) fn below<const V: usize>(
+        simd: V3,
+        g: &Group<'_>,
+        i0: usize,
+        cols: &mut [&mut [f64]; 4],
+        right: &mut [f64],
+    ) {
+        let (n, j0) = (g.n, g.j0);
+        let acc = compute::<V>(simd, g, i0);
+        for (col, x) in cols.iter_mut().zip(&acc) {
+            let oc = &mut col[i0..i0 + 4 * V];
+            for (v, x) in x.iter().enumerate() {
+                store(oc, 4 * v, *x);
+            }
+        }
+        let mut rest = &mut right[(i0 - j0 - 4) * n..];
+        for v in 0..V {
+            let rows = transpose(simd, [acc[0][v], acc[1][v], acc[2][v], acc[3][v]]);
+            for r in rows {
+                let (row, tail) = rest.split_at_mut(n);
+                store(&mut row[j0..j0 + 4], 0, r);
+                rest = tail;
+            }
+        }
+    }
+
+    /// The diagonal tile `j0 .. j0 + 4`: lane `t < c` of column `c` is
+    /// the mirror (lane `t` of the transpose's row `c`).
+    #[inline(always)]
+    pub(super) fn diagonal(simd: V3, g: &Group<'_>, cols: &mut [&mut [f64]; 4]) {
+        let (j0, avx) = (g.j0, simd.avx);
+        let acc = compute::<1>(simd, g, j0);
+        let x = [acc[0][0], acc[1][0], acc[2][0], acc[3][0]];
+        let t = transpose(simd, x);
+        let blended = [
+            x[0],
+            avx._mm256_blend_pd::<0b0001>(x[1], t[1]),
+            avx._mm256_blend_pd::<0b0011>(x[2], t[2]),
+            avx._mm256_blend_pd::<0b0111>(x[3], t[3]),
+        ];
+        for (col, x) in cols.iter_mut().zip(blended) {
+            store(&mut col[j0..j0 + 4], 0, x);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl TileSweep<'_> {
+    /// Runs the sweep; call inside `simd.vectorize` (the target features).
+    #[inline(always)]
+    fn run(self) {
+        let Self { simd, inputs, out } = self;
+        let n = inputs.n;
+        let ld = n + 2;
+        let grouped = n / 4 * 4;
+        for j0 in (0..grouped).step_by(4) {
+            let g = tile::Group {
+                j0,
+                diag: &inputs.diag[..n],
+                sub: &inputs.sub[..n],
+                sup: &inputs.sup[..n],
+                w: tile::four(inputs.w, j0 * ld, ld),
+                q: tile::four(inputs.q, j0 * n, n),
+                a: inputs.a,
+                b: inputs.b,
+                n,
+            };
+            let (left, right) = out.split_at_mut((j0 + 4) * n);
+            let mut cols = tile::four_mut(left, j0 * n, n);
+            tile::diagonal(simd, &g, &mut cols);
+            let mut i = j0 + 4;
+            while i + 8 <= n {
+                tile::below::<2>(simd, &g, i, &mut cols, right);
+                i += 8;
+            }
+            if i + 4 <= n {
+                tile::below::<1>(simd, &g, i, &mut cols, right);
+                i += 4;
+            }
+            if i < n {
+                if n - 4 >= j0 + 4 {
+                    tile::below::<1>(simd, &g, n - 4, &mut cols, right);
+                } else {
+                    for j in j0..j0 + 4 {
+                        for i in i..n {
+                            sweep_rows::<1>(&inputs, j, i, out);
+                        }
+                    }
+                }
+            }
+        }
+        for j in grouped..n {
+            for i in j..n {
+                sweep_rows::<1>(&inputs, j, i, out);
+            }
+        }
     }
 }
 
@@ -710,19 +965,17 @@ impl ModalBackend {
                 self.h[j * ld + 1 + s..j * ld + 1 + s + l].copy_from_slice(&self.panel[j * l..(j + 1) * l]);
             }
         }
-        pulp::Arch::new().dispatch(LowerSweep {
-            inputs: SweepInputs {
-                diag: &base.diag_sweep,
-                sub: &base.sub,
-                sup: &base.sup,
-                w: &self.h,
-                q: q.as_slice(),
-                a: &self.left.as_slice()[..n * k],
-                b: &self.right.as_slice()[..n * k],
-                n,
-            },
-            out: out.as_mut_slice(),
-        });
+        let inputs = SweepInputs {
+            diag: &base.diag_sweep,
+            sub: &base.sub,
+            sup: &base.sup,
+            w: &self.h,
+            q: q.as_slice(),
+            a: &self.left.as_slice()[..n * k],
+            b: &self.right.as_slice()[..n * k],
+            n,
+        };
+        lower_sweep(inputs, out.as_mut_slice());
     }
 
     /// `out ← Λ P Λᵀ + L Zᵀ + Z Lᵀ + Q`.
@@ -975,6 +1228,68 @@ mod tests {
         let err = (&got - &want).amax() / want.amax();
         assert!(err <= 1e-14, "relative difference {err:e}");
         assert_eq!(got, got.transpose(), "exactly symmetric");
+    }
+
+    /// The tiled sweep (AVX2 and FMA) against the column sweep, for every
+    /// remainder `n mod 4`, the sizes where the last group has fewer than 4
+    /// rows below its diagonal tile, and 0, 3 and 16 rank terms: equal bit
+    /// for bit (the same chain of fused multiply–adds per entry), and every
+    /// entry of both halves written.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn tile_sweep_equals_the_column_sweep() {
+        let Some(simd) = pulp::x86::V3::try_new() else {
+            eprintln!("no AVX2/FMA: the tiled sweep is not used here");
+            return;
+        };
+        for n in (1..=17).chain([24, 31, 74]) {
+            for k in [0usize, 3, 16] {
+                let diag: Vec<f64> = (0..n).map(|i| v(i, 0, 0.1)).collect();
+                let sub: Vec<f64> = (0..n).map(|i| if i % 3 == 1 { v(i, 1, 0.2) } else { 0.0 }).collect();
+                let sup: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { v(i, 2, 0.3) } else { 0.0 }).collect();
+                let ld = n + 2;
+                let w: Vec<f64> = (0..ld * n)
+                    .map(|x| {
+                        let (j, i) = (x / ld, x % ld);
+                        if i == 0 || i == ld - 1 { 0.0 } else { v(i, j, 0.4) }
+                    })
+                    .collect();
+                let q: Vec<f64> = (0..n * n).map(|x| v(x % n, x / n, 0.5)).collect();
+                let a: Vec<f64> = (0..n * k).map(|x| v(x % n, x / n, 0.6)).collect();
+                let b: Vec<f64> = (0..n * k).map(|x| v(x % n, x / n, 0.7)).collect();
+                let inputs = || SweepInputs {
+                    diag: &diag,
+                    sub: &sub,
+                    sup: &sup,
+                    w: &w,
+                    q: &q,
+                    a: &a,
+                    b: &b,
+                    n,
+                };
+                let mut want = vec![f64::NAN; n * n];
+                pulp::Arch::new().dispatch(LowerSweep {
+                    inputs: inputs(),
+                    out: &mut want,
+                });
+                let mut got = vec![f64::NAN; n * n];
+                simd.vectorize(|| {
+                    TileSweep {
+                        simd,
+                        inputs: inputs(),
+                        out: &mut got,
+                    }
+                    .run()
+                });
+                assert!(
+                    want.iter().all(|x| x.is_finite()),
+                    "n {n}, k {k}: column sweep wrote every entry"
+                );
+                for (x, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(g.to_bits(), w.to_bits(), "n {n}, k {k}, entry ({}, {})", x % n, x / n);
+                }
+            }
+        }
     }
 
     #[test]
