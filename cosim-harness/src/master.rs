@@ -614,7 +614,7 @@ impl Summary {
         for (name, e) in &self.estimators {
             s.push_str(&format!(
                 "  estimator {name} ({}): median p_x = {} %, median p_y = {} % (eqs. 44-45); |F| > 5000 N: {} %, {} %; \
-                 {} gated, {} skipped updates{}\n",
+                 {} gated, {} skipped updates{}{}\n",
                 e.kind,
                 f(e.errors.median_px, ""),
                 f(e.errors.median_py, ""),
@@ -622,6 +622,10 @@ impl Summary {
                 f(e.errors.median_py_5000, ""),
                 e.gated_updates,
                 e.skipped_updates,
+                match e.solver_fallbacks {
+                    Some(n) => format!(", {n} solver fallbacks"),
+                    None => String::new(),
+                },
                 match e.diverged_at_s {
                     Some(t) => format!("; DIVERGED at t = {t} s"),
                     None => String::new(),

@@ -2,7 +2,7 @@
 //! P-metric projection) and `mhe` (the moving-horizon estimator) run next
 //! to `stabilised` on the FMU's first second of the forward-whirl run-up
 //! (first contact at 0.664 s); the MHE's solver fallbacks are in
-//! `summary.json`; no estimate has a negative normal force; a bad window
+//! `summary.json` and in the printed summary; no estimate has a negative normal force; a bad window
 //! setting is an error naming the field.
 
 mod common;
@@ -51,6 +51,17 @@ fn constrained_and_mhe_kinds_run_and_report_fallbacks() -> anyhow::Result<()> {
     assert!(!summary.diverged);
     let json = std::fs::read_to_string(tmp.path().join("run/summary.json"))?;
     assert!(json.contains("\"solver_fallbacks\": 0"), "{json}");
+    // The printed summary of `rotorsim run` names them too, for the MHE only.
+    let report = summary.short_report(&tmp.path().join("run"));
+    let line = |name: &str| {
+        report
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("estimator {name} ")))
+            .unwrap_or_else(|| panic!("no line for {name}:\n{report}"))
+            .to_owned()
+    };
+    assert!(line("mhe").contains(", 0 solver fallbacks"), "{report}");
+    assert!(!line("stab").contains("solver fallbacks"), "{report}");
 
     // Normal force F_N = −F · d/|d| along the true contact-node direction
     // (the estimated direction differs by far less than 90°): never
