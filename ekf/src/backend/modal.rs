@@ -405,6 +405,32 @@ fn lower_sweep(inputs: SweepInputs<'_>, out: &mut [f64]) {
     pulp::Arch::new().dispatch(LowerSweep { inputs, out });
 }
 
+/// `out ← P G` for the `n × c` panels `G` (`P G` and `P R` of the fused
+/// step): by [`tile::panel_product`] where AVX2 and FMA are available and
+/// `c` is a multiple of 4 (each entry one chain of FMAs over `k = 0 … n-1`
+/// from 0, as faer's kernel sums at these sizes: the same bits, checked by
+/// the unit test `panel_product_equals_faer`), otherwise by faer.
+fn panel_product(p: &[f64], g: &[f64], out: &mut [f64], n: usize, c: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if c % 4 == 0 && n >= 4 {
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            simd.vectorize(
+                #[inline(always)]
+                || tile::panel_product(simd, p, &g[..n * c], &mut out[..n * c], n),
+            );
+            return;
+        }
+    }
+    matmul(
+        MatMut::from_column_major_slice_mut(&mut out[..n * c], n, c),
+        Accum::Replace,
+        MatRef::from_column_major_slice(&p[..n * n], n, n),
+        MatRef::from_column_major_slice(&g[..n * c], n, c),
+        1.0,
+        Par::Seq,
+    );
+}
+
 /// Rows `i0 .. i0 + R` of column `j` of [`LowerSweep`], and their mirror
 /// in row `j`.
 #[inline(always)]
@@ -624,6 +650,65 @@ mod tile {
             store(&mut col[j0..j0 + 4], 0, x);
         }
     }
+
+    /// Rows `i0 .. i0 + 4 V` of `P G` for the 4 columns `g` (each of
+    /// length `n`): `acc = 0`, then one FMA per `k = 0, 1, …, n - 1`.
+    #[inline(always)]
+    fn panel_rows<const V: usize>(
+        simd: V3,
+        cols: core::slice::ChunksExact<'_, f64>,
+        g: &[&[f64]; 4],
+        i0: usize,
+        out: &mut [&mut [f64]; 4],
+    ) {
+        let (fma, avx) = (simd.fma, simd.avx);
+        let zero = avx._mm256_setzero_pd();
+        let mut acc = [[zero; V]; 4];
+        let gk = g[0].iter().zip(g[1]).zip(g[2].iter().zip(g[3]));
+        for (pk, ((g0, g1), (g2, g3))) in cols.zip(gk) {
+            let pk = &pk[i0..i0 + 4 * V];
+            let mut a = [zero; V];
+            for (v, x) in a.iter_mut().enumerate() {
+                *x = load(pk, 4 * v);
+            }
+            for (accc, &gj) in acc.iter_mut().zip(&[*g0, *g1, *g2, *g3]) {
+                let gj = avx._mm256_set1_pd(gj);
+                for (x, av) in accc.iter_mut().zip(&a) {
+                    *x = fma._mm256_fmadd_pd(*av, gj, *x);
+                }
+            }
+        }
+        for (col, x) in out.iter_mut().zip(&acc) {
+            let oc = &mut col[i0..i0 + 4 * V];
+            for (v, x) in x.iter().enumerate() {
+                store(oc, 4 * v, *x);
+            }
+        }
+    }
+
+    /// `out ← P G` (`P` `n × n`, `G` and `out` `n × c`, column major, `c` a
+    /// multiple of 4, `n ≥ 4`): tiles of 8 or 4 rows by 4 columns in
+    /// registers, the last 1–3 rows as a 4-row tile ending at row `n - 1`.
+    #[inline(always)]
+    pub(super) fn panel_product(simd: V3, p: &[f64], g: &[f64], out: &mut [f64], n: usize) {
+        let cols = p[..n * n].chunks_exact(n);
+        for (gc, oc) in g.chunks_exact(4 * n).zip(out.chunks_exact_mut(4 * n)) {
+            let g4 = four(gc, 0, n);
+            let mut o4 = four_mut(oc, 0, n);
+            let mut i = 0;
+            while i + 8 <= n {
+                panel_rows::<2>(simd, cols.clone(), &g4, i, &mut o4);
+                i += 8;
+            }
+            if i + 4 <= n {
+                panel_rows::<1>(simd, cols.clone(), &g4, i, &mut o4);
+                i += 4;
+            }
+            if i < n {
+                panel_rows::<1>(simd, cols.clone(), &g4, n - 4, &mut o4);
+            }
+        }
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -737,9 +822,39 @@ impl pulp::WithSimd for RightTranspose<'_> {
 
 /// `y ← y + α x`. (Plain multiply and add: outside a `pulp` dispatch the
 /// baseline target has no FMA, and `mul_add` would be a library call.)
+#[inline(always)]
 fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
     for (o, v) in y.iter_mut().zip(x) {
         *o += alpha * v;
+    }
+}
+
+/// `v ← K S / 2 - U` column by column, `v[:, b] = -U[:, b] + Σ_a (S[a, b] / 2) K[:, a]`
+/// as plain multiplies and adds in that order (no FMA, so the values are
+/// those of the scalar loop on every CPU), vectorised by `pulp`.
+struct JosephTerms<'a> {
+    v: &'a mut [f64],
+    k: &'a [f64],
+    u: &'a [f64],
+    s: &'a DMatrix<f64>,
+    n: usize,
+}
+
+impl pulp::WithSimd for JosephTerms<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self { v, k, u, s, n } = self;
+        let m = s.ncols();
+        for (b, (vb, ub)) in v.chunks_exact_mut(n).zip(u.chunks_exact(n)).enumerate().take(m) {
+            for (o, x) in vb.iter_mut().zip(ub) {
+                *o = -x;
+            }
+            for (a, ka) in k.chunks_exact(n).enumerate().take(m) {
+                axpy(vb, 0.5 * s[(a, b)], ka);
+            }
+        }
     }
 }
 
@@ -842,9 +957,11 @@ impl ModalBackend {
             |c: usize| values.column(c).iter().any(|v| *v != 0.0) && values.column(r_all + c).iter().any(|v| *v != 0.0);
         let r = (0..r_all).filter(|&c| active(c)).count();
         self.rank = r;
-        if self.left.shape() != (n, 2 * r + extra) {
-            self.left = DMatrix::zeros(n, 2 * r + extra);
-            self.right = DMatrix::zeros(n, 2 * r + extra);
+        // room for every pair of `values`, so that a rank that changes from
+        // step to step (contact on and off) does not reallocate
+        if self.left.nrows() != n || self.left.ncols() < 2 * r + extra {
+            self.left = DMatrix::zeros(n, 2 * r_all + extra);
+            self.right = DMatrix::zeros(n, 2 * r_all + extra);
         }
         if r == 0 {
             return;
@@ -860,16 +977,8 @@ impl ModalBackend {
             self.left.column_mut(a).copy_from(&values.column(c));
         }
         // Y = P R, Λ Y, Rᵀ Y
-        let pv = MatRef::from_column_major_slice(p.as_slice(), n, n);
         let rv = MatRef::from_column_major_slice(self.rr.as_slice(), n, r);
-        matmul(
-            MatMut::from_column_major_slice_mut(self.y.as_mut_slice(), n, r),
-            Accum::Replace,
-            pv,
-            rv,
-            1.0,
-            Par::Seq,
-        );
+        panel_product(p.as_slice(), self.rr.as_slice(), self.y.as_mut_slice(), n, r);
         base.apply_left(self.y.as_slice(), self.ly.as_mut_slice(), r);
         // Rᵀ Y (r × r)
         matmul(
@@ -1070,14 +1179,7 @@ impl Backend for ModalBackend {
         let r = self.rank;
         let consts = self.fused.as_ref().expect("set above");
         // P G, then U = Λ (P G) + Q Hᵀ
-        matmul(
-            MatMut::from_column_major_slice_mut(self.pg.as_mut_slice(), n, m),
-            Accum::Replace,
-            MatRef::from_column_major_slice(p.as_slice(), n, n),
-            MatRef::from_column_major_slice(consts.g.as_slice(), n, m),
-            1.0,
-            Par::Seq,
-        );
+        panel_product(p.as_slice(), consts.g.as_slice(), self.pg.as_mut_slice(), n, m);
         base.apply_left(self.pg.as_slice(), u.as_mut_slice(), m);
         for (o, x) in u.as_mut_slice().iter_mut().zip(consts.qh.as_slice()) {
             *o += x;
@@ -1131,19 +1233,17 @@ impl Backend for ModalBackend {
                 let m = kg.ncols();
                 // right[:, 2r..] = [V | K], left[:, 2r..] = [K | V], V = K S / 2 - U
                 let n = kg.nrows();
-                let v = &mut self.right.as_mut_slice()[r2 * n..(r2 + m) * n];
-                for b in 0..m {
-                    let vb = &mut v[b * n..(b + 1) * n];
-                    for (o, x) in vb.iter_mut().zip(&u.as_slice()[b * n..(b + 1) * n]) {
-                        *o = -x;
-                    }
-                    for a in 0..m {
-                        axpy(vb, 0.5 * s[(a, b)], &kg.as_slice()[a * n..(a + 1) * n]);
-                    }
-                }
-                self.right.columns_mut(r2 + m, m).copy_from(kg);
-                self.left.columns_mut(r2, m).copy_from(kg);
-                self.left.columns_mut(r2 + m, m).copy_from(&self.right.columns(r2, m));
+                let (rs, ls) = (self.right.as_mut_slice(), self.left.as_mut_slice());
+                pulp::Arch::new().dispatch(JosephTerms {
+                    v: &mut rs[r2 * n..(r2 + m) * n],
+                    k: kg.as_slice(),
+                    u: u.as_slice(),
+                    s,
+                    n,
+                });
+                rs[(r2 + m) * n..(r2 + 2 * m) * n].copy_from_slice(kg.as_slice());
+                ls[r2 * n..(r2 + m) * n].copy_from_slice(kg.as_slice());
+                ls[(r2 + m) * n..(r2 + 2 * m) * n].copy_from_slice(&rs[r2 * n..(r2 + m) * n]);
                 r2 + 2 * m
             }
         };
@@ -1287,6 +1387,33 @@ mod tests {
                 );
                 for (x, (g, w)) in got.iter().zip(&want).enumerate() {
                     assert_eq!(g.to_bits(), w.to_bits(), "n {n}, k {k}, entry ({}, {})", x % n, x / n);
+                }
+            }
+        }
+    }
+
+    /// The panel product `P G` against faer's `matmul`, bit for bit, for
+    /// the sizes of the paper (74 × 4 and × 8), a remainder of every kind
+    /// and the smallest `n`.
+    #[test]
+    fn panel_product_equals_faer() {
+        for n in [4usize, 5, 6, 7, 8, 9, 13, 24, 74] {
+            for c in [4usize, 8] {
+                let p: Vec<f64> = (0..n * n).map(|x| v(x % n, x / n, 0.2)).collect();
+                let g: Vec<f64> = (0..n * c).map(|x| v(x % n, x / n, 0.8)).collect();
+                let mut want = vec![f64::NAN; n * c];
+                matmul(
+                    MatMut::from_column_major_slice_mut(&mut want, n, c),
+                    Accum::Replace,
+                    MatRef::from_column_major_slice(&p, n, n),
+                    MatRef::from_column_major_slice(&g, n, c),
+                    1.0,
+                    Par::Seq,
+                );
+                let mut got = vec![f64::NAN; n * c];
+                panel_product(&p, &g, &mut got, n, c);
+                for (x, (a, b)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(a.to_bits(), b.to_bits(), "n {n}, c {c}, entry ({}, {})", x % n, x / n);
                 }
             }
         }
