@@ -28,7 +28,8 @@ const END: usize = 800;
 /// Asserted bound of both differences (measured: state 9.2e-8 `paper`,
 /// 1.5e-8 `stabilised`; NIS 5.6e-9, 1.1e-8 with the separate modal predict
 /// and update; with the fused step, `ekf/tests/modal_fused_step.rs`:
-/// 1.0e-7, 1.5e-8; NIS 5.8e-9, 1.2e-8).
+/// 1.1e-7, 9.5e-9; NIS 8.3e-9, 3.8e-8 at commit e388c01, the same bits
+/// before and after its tiled sweep and panel product).
 const TOL: f64 = 1e-6;
 
 fn nis(s: &StepStatus) -> Option<f64> {

@@ -31,8 +31,9 @@ use common::{paper_rotor as rotor, paper_truth_to_0_8s as truth};
 
 /// Samples compared: to 0.8 s, 137 ms into the rub.
 const END: usize = 800;
-/// Asserted bound of the differences (measured: `paper` state 1.3e-11,
-/// P 1.9e-12, NIS 1.4e-11; `stabilised` 3.8e-11, 5.1e-11, 4.0e-11; up to
+/// Asserted bound of the differences (measured at commit e388c01, the same
+/// bits before and after its tiled sweep and panel product: `paper` state
+/// 2.2e-11, P 2.9e-12, NIS 3.7e-11; `stabilised` 3.2e-11, 8.9e-11, 7.6e-11; up to
 /// 1.2e-10, 1.6e-10, 7.3e-10 with the other summation orders tried during
 /// development; reached in the first 100 samples, while P0 = 1e-4 I
 /// collapses onto the measured directions).
