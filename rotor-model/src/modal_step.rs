@@ -5,7 +5,7 @@
 //! η = T z,   T⁻¹ A T = Λ = blockdiag(Λ_b)          (crate::block_diagonalize)
 //! z_b,k+1 = Φ_b z_b,k + Γ₀,b u₀ + Γ₁,b c₁ + Γ₂,b c₂ + Γ₃,b c₃
 //! [Φ_b, Γ_j,b] = discretize_polynomial(Λ_b, (T⁻¹B)_b, h, 3)   (exact ZOH + cubic Hermite, per block)
-//! probes (contact node y, x, ẏ, ẋ; monitor y, x) = rows of T · z     (O(n), not T z)
+//! probes (physical coordinates the caller asks for) = rows of T · z     (O(n), not T z)
 //! ```
 //!
 //! Layout. Per decoupled component (bending plane) the 1×1 and 2×2 blocks
@@ -16,6 +16,10 @@
 //! the step runs over whole 8-row chunks (no scalar tails, every store a
 //! whole chunk). Snapshots hold the n coordinates without the padding
 //! ([`ModalLinear::pack`], [`ModalLinear::unpack`]).
+//!
+//! The rows of a segment are cut into groups of up to `MAX_GROUP` (6) chunks
+//! of 8 rows; each group stores its columns contiguously (one
+//! `[[f64; 8]; G]` per column).
 //!
 //! The step, per 8-row chunk, accumulated in registers and stored once
 //! (one `pulp` dispatch for the whole sub-step, `kernel.rs` style: plain
