@@ -367,7 +367,14 @@ impl Plan {
             let rotor = rotor_model::Rotor::new(config)?;
             let settings = EkfEstimator::settings(spec.kind, &spec.settings, spec.noise_std, grid.step, &field)?;
             let mhe = EkfEstimator::mhe_settings(spec.kind, &spec.settings, &field)?;
-            let est = EkfEstimator::with_mhe(&rotor, settings, mhe)?;
+            // ekf names the setting by its own path (`substeps`); the
+            // scenario's is `estimator[i].settings.substeps`.
+            let est = EkfEstimator::with_mhe(&rotor, settings, mhe).map_err(|e| match e {
+                HarnessError::Ekf(ekf::EkfError::BadSetting { name, value, reason }) => {
+                    HarnessError::setting(format!("{field}.settings.{name}"), value, reason)
+                }
+                other => other,
+            })?;
             if est.channels().len() != measurements.len() {
                 return Err(HarnessError::setting(
                     format!("{field}.measurements"),

@@ -301,6 +301,14 @@ fn nan_zero_and_negative_steps() {
     let text = "[experiment]\nstep = 1e-3\n[[fmu]]\nname = \"rotor\"\nfile = \"RotorContact.fmu\"\n[[estimator]]\nname = \"e\"\nkind = \"paper\"\nnoise_std = -1e-6\n";
     let (code, err) = c.run(&c.scenario("noise", text));
     assert_error(code, &err, &["invalid setting `estimator[0].noise_std` = -0.000001"]);
+    // A value ekf's settings refuse: the message names the scenario's field.
+    let text = "[experiment]\nstep = 1e-3\n[[fmu]]\nname = \"rotor\"\nfile = \"RotorContact.fmu\"\n[[estimator]]\nname = \"e\"\nkind = \"stabilised\"\nsettings = { substeps = 0 }\n";
+    let (code, err) = c.run(&c.scenario("substeps", text));
+    assert_error(
+        code,
+        &err,
+        &["invalid setting `estimator[0].settings.substeps` = 0: an integer in 1 ..= 10000"],
+    );
 }
 
 #[test]

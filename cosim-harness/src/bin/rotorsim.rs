@@ -16,6 +16,7 @@
 //! written); 130 interrupted by Ctrl-C, SIGTERM or SIGHUP (results up to
 //! then are written; see `run_scenario`).
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -233,10 +234,22 @@ fn run_scenario(
         b.set_prefix(name.to_owned());
         b
     };
+    // The bar draws only on a terminal; with stderr redirected (a log file,
+    // nohup, CI) a line every tenth of the run says how far it is instead.
+    let lines = !quiet && !std::io::stderr().is_terminal();
+    let started = std::time::Instant::now();
     let mut progress = |done: u64, total: u64| {
         if done.is_multiple_of(50) || done == total {
             bar.set_length(total);
             bar.set_position(done);
+        }
+        if lines && done > 0 && (done == total || done.is_multiple_of(total.div_ceil(10).max(1))) {
+            let elapsed = started.elapsed().as_secs_f64();
+            eprintln!(
+                "rotorsim: {name}: {done}/{total} steps ({:.0} %) in {elapsed:.1} s, eta {:.1} s",
+                100.0 * done as f64 / total as f64,
+                elapsed * (total - done) as f64 / done as f64
+            );
         }
     };
     let summary = session.run(
