@@ -58,8 +58,10 @@ pub struct RotorProcess {
     hold: InputHold,
     phi: DMatrix<f64>,
     gamma0: DMatrix<f64>,
-    /// Γ_1..Γ_3 restricted to the unbalance columns (Hermite input only).
-    gamma_hi: Vec<DMatrix<f64>>,
+    /// The input terms of a sub-step as one matrix, see [`input_matrix`].
+    gin: DMatrix<f64>,
+    gin_cols: Vec<usize>,
+    vin: Vec<f64>,
     unbalance_cols: Vec<usize>,
     gravity_col: Option<usize>,
     contact_cols: Vec<usize>,
@@ -67,9 +69,23 @@ pub struct RotorProcess {
     /// `blockdiag(Φ_h^l, I)` for l = 0 ..= N (`N > 1` only).
     powers: Vec<DMatrix<f64>>,
     base: DMatrix<f64>,
-    // Cache of the last propagate, for `jacobian`.
-    cache: Option<(u64, DVector<f64>)>,
+    /// `Φ^l[J, :]ᵀ` (n × r) for l = 0 ..= N (`N > 1` only): the rows of
+    /// the powers that the low-rank product reads, as contiguous columns.
+    pow_rows: Vec<DMatrix<f64>>,
+    /// The columns of `u` that the process sets (gravity, unbalance,
+    /// contact forces), ascending; the others (an external force) stay
+    /// zero. `tail_cols` = 1 .. n_eta.
+    input_cols: Vec<usize>,
+    tail_cols: Vec<usize>,
+    // Cache of the last propagate (step and state), for `jacobian`.
+    cache_step: Option<u64>,
+    cache_x: DVector<f64>,
     contact_at: Vec<bool>,
+    /// `∂(F_y, F_x)/∂(y, x, k_s, μ)` per (sub-step, plane), and whether
+    /// the plane is in contact there; the node motion of each plane.
+    jf: Vec<[[f64; 4]; 2]>,
+    touching: Vec<bool>,
+    motions: Vec<NodeMotion>,
     d_pool: Vec<DMatrix<f64>>,
     // Scratch.
     u0: DVector<f64>,
@@ -84,11 +100,11 @@ pub struct RotorProcess {
     #[cfg_attr(not(test), allow(dead_code))]
     rows: DMatrix<f64>,
     /// Low-rank form of Λ (`N > 1`): the stacked rows `R_j = Λ_j[J, :]` of
-    /// the contact sub-steps, the stacked `Φ^{N-1-j} D_j`, a `r × r`
-    /// product, the contact sub-steps.
+    /// the contact sub-steps, the stacked `Φ^{N-1-j} D_j`, the `r × r`
+    /// products `Φ^{j-1-i}[J, :] D_i` of one sub-step, the contact sub-steps.
     lr_rows: DMatrix<f64>,
     lr_w: DMatrix<f64>,
-    lr_small: DMatrix<f64>,
+    lr_small: Vec<f64>,
     contact_list: Vec<usize>,
     contact_substeps: u64,
     /// The modal form (`coordinates = "modal"`), see [`ModalForm`].
@@ -116,36 +132,34 @@ struct ModalForm {
     block_sizes: Vec<usize>,
     /// `Φ_m` of one sub-step, mechanical states only.
     phi: BlockDiagonalMatrix,
-    gamma0: DMatrix<f64>,
-    gamma_hi: Vec<DMatrix<f64>>,
+    /// The input terms of a sub-step, see [`input_matrix`].
+    gin: DMatrix<f64>,
     /// Rows `y, x, ẏ, ẋ` of `T` at each plane's node, transposed
     /// (`n_eta × 4 p`: contiguous rows).
     motion_t: DMatrix<f64>,
     base: Arc<BlockDiagonalMatrix>,
     /// `W_l = blockdiag(Φ_m^l, I) U`, l = 0 .. N (n × 2p).
     w: Vec<DMatrix<f64>>,
-    /// `C W_l` (4p × 2p) and `C Φ^l` (4p × n), with `C = S[J, :]` the rows
-    /// of `y, x, k_s, μ` of each plane: the constant parts of `V_jᵀ W_l`
-    /// and `V_jᵀ Φ^j` (`V_jᵀ = J_j C`, `J_j` the contact derivatives).
+    /// `C W_l` (4p × 2p), with `C = S[J, :]` the rows of `y, x, k_s, μ`
+    /// of each plane, and the mechanical part of the `y, x` rows of
+    /// `C Φ^l` as columns (`n_eta × 2p`; the `k_s, μ` rows of `C Φ^l` are
+    /// unit rows): the constant parts of `V_jᵀ W_l` and `V_jᵀ Φ^j`
+    /// (`V_jᵀ = J_j C`, `J_j` the contact derivatives).
     cw: Vec<DMatrix<f64>>,
-    cpow: Vec<DMatrix<f64>>,
+    cpow_t: Vec<DMatrix<f64>>,
     /// `[W_0 … W_{N-1}] = Q [B_0 … B_{N-1}]` to rounding: `Q` (n × k)
     /// orthonormal, `B_l` (k × 2p); `k` = the singular values above
     /// `COMPRESS_RTOL` of the largest.
     q_basis: DMatrix<f64>,
     b_coef: Vec<DMatrix<f64>>,
-    /// `ρ_j` of the contact sub-steps, as columns (n × 2pN).
-    rho: DMatrix<f64>,
-    /// `∂(F_y, F_x)/∂(y, x, k_s, μ)` per (sub-step, plane), and whether
-    /// the plane is in contact there.
-    jf: Vec<[[f64; 4]; 2]>,
-    touching: Vec<bool>,
-    z_next: DVector<f64>,
-    /// Work space of the Jacobian: `J_j` (2p × 4p), `J_j C Φ^j` (2p × n),
-    /// `J_j C W_l` (2p × 2p).
-    jj: DMatrix<f64>,
-    first: DMatrix<f64>,
-    coef: DMatrix<f64>,
+    /// `ρ_j` of the contact sub-steps, as columns (2pN of them) of
+    /// `rho_ld` rows: `n` rounded up to whole [`RHO_CHUNK`]s, the padding
+    /// rows zero.
+    rho: Vec<f64>,
+    rho_ld: usize,
+    /// Work space of the Jacobian: the `2p × 2p` coefficients
+    /// `J_j C W_{j-1-i}` of one contact sub-step, `[i][column][row]`.
+    coef: Vec<f64>,
     /// The stacked `B_{N-1-j}ᵀ` of the contact sub-steps (2pN × k).
     bstack: DMatrix<f64>,
 }
@@ -158,7 +172,192 @@ struct ModalForm {
 /// instead of 40.
 const COMPRESS_RTOL: f64 = 1e-15;
 
+/// Rows per chunk of the modal pair terms (held in registers while the
+/// earlier `ρ_i` are added).
+const RHO_CHUNK: usize = 8;
+
+/// `y ← y + Σ_c a[:, c] x[c]` over the columns `cols` of `a` (`a.nrows()
+/// = y.len()`), in their order with one rounding per term: the sums of
+/// nalgebra's `gemv(1.0, a, x, 1.0)` term by term, so the same to the bit
+/// when the columns left out have `x[c] = 0`. Eight or four columns per
+/// pass over `y`.
+fn add_columns(y: &mut [f64], a: &DMatrix<f64>, cols: &[usize], x: &[f64]) {
+    pulp::Arch::new().dispatch(Columns {
+        y,
+        a,
+        x,
+        cols,
+        first: false,
+    });
+}
+
+/// `y ← a[:, ..x.len()] x` (`tail` = 1 .. x.len()), column by column as
+/// nalgebra's `gemv(1.0, a, x, 0.0)` sums, the same to the bit.
+fn mul_columns(y: &mut [f64], a: &DMatrix<f64>, x: &[f64], tail: &[usize]) {
+    debug_assert_eq!(tail.len() + 1, x.len());
+    pulp::Arch::new().dispatch(Columns {
+        y,
+        a,
+        x,
+        cols: tail,
+        first: true,
+    });
+}
+
+/// [`add_columns`] (and with `first`, `y ← a[:, 0] x[0]` before it) under
+/// the machine's widest SIMD (`pulp`): plain loops that the compiler
+/// vectorises with the dispatched target features. Each entry of `y` is
+/// still a sequence of separate multiplies and adds in column order (no
+/// fused multiply-add is formed), so the result is the same on every
+/// instruction set.
+struct Columns<'a> {
+    y: &'a mut [f64],
+    a: &'a DMatrix<f64>,
+    x: &'a [f64],
+    cols: &'a [usize],
+    first: bool,
+}
+
+impl pulp::WithSimd for Columns<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self { y, a, x, cols, first } = self;
+        if first {
+            let n = y.len();
+            for (o, v) in y.iter_mut().zip(&a.as_slice()[..n]) {
+                *o = v * x[0];
+            }
+        }
+        add_columns_impl(y, a, cols, x);
+    }
+}
+
+#[inline(always)]
+fn add_columns_impl(y: &mut [f64], a: &DMatrix<f64>, cols: &[usize], x: &[f64]) {
+    let n = y.len();
+    debug_assert_eq!(a.nrows(), n);
+    let col = |c: usize| &a.as_slice()[c * n..(c + 1) * n];
+    let mut eights = cols.chunks_exact(8);
+    for g in &mut eights {
+        let x: [f64; 8] = std::array::from_fn(|k| x[g[k]]);
+        let c: [&[f64]; 8] = std::array::from_fn(|k| col(g[k]));
+        for i in 0..n {
+            let mut v = y[i];
+            for k in 0..8 {
+                v += c[k][i] * x[k];
+            }
+            y[i] = v;
+        }
+    }
+    let mut groups = eights.remainder().chunks_exact(4);
+    for g in &mut groups {
+        let (x0, x1, x2, x3) = (x[g[0]], x[g[1]], x[g[2]], x[g[3]]);
+        let it = y.iter_mut().zip(col(g[0])).zip(col(g[1])).zip(col(g[2])).zip(col(g[3]));
+        for ((((o, a0), a1), a2), a3) in it {
+            let mut v = *o;
+            v += a0 * x0;
+            v += a1 * x1;
+            v += a2 * x2;
+            v += a3 * x3;
+            *o = v;
+        }
+    }
+    for &c in groups.remainder() {
+        let xc = x[c];
+        for (o, v) in y.iter_mut().zip(col(c)) {
+            *o += v * xc;
+        }
+    }
+}
+
+/// `rest[:, k0 + kk] += Σ_bt coef[bt w2 + k0 + kk] done[:, bt]` for
+/// `kk < W` (columns of `ld` rows, `ld` a multiple of [`RHO_CHUNK`]), the
+/// terms added in the order of `bt`: chunk by chunk of rows, the `W`
+/// destination chunks held in registers while the sources stream past
+/// (under `pulp` as [`Columns`], the same to the bit on every instruction set).
+fn accumulate_pairs<const W: usize>(done: &[f64], rest: &mut [f64], coef: &[f64], w2: usize, k0: usize) {
+    pulp::Arch::new().dispatch(Pairs::<W> {
+        done,
+        rest,
+        coef,
+        w2,
+        k0,
+    });
+}
+
+struct Pairs<'a, const W: usize> {
+    done: &'a [f64],
+    rest: &'a mut [f64],
+    coef: &'a [f64],
+    w2: usize,
+    k0: usize,
+}
+
+impl<const W: usize> pulp::WithSimd for Pairs<'_, W> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self {
+            done,
+            rest,
+            coef,
+            w2,
+            k0,
+        } = self;
+        accumulate_pairs_impl::<W>(done, rest, coef, w2, k0);
+    }
+}
+
+#[inline(always)]
+fn accumulate_pairs_impl<const W: usize>(done: &[f64], rest: &mut [f64], coef: &[f64], w2: usize, k0: usize) {
+    let ld = rest.len() / W;
+    for s in 0..ld / RHO_CHUNK {
+        let rows = s * RHO_CHUNK..(s + 1) * RHO_CHUNK;
+        let mut acc = [[0.0; RHO_CHUNK]; W];
+        for (kk, a) in acc.iter_mut().enumerate() {
+            a.copy_from_slice(&rest[kk * ld..(kk + 1) * ld][rows.clone()]);
+        }
+        for (bt, src) in done.chunks_exact(ld).enumerate() {
+            let src = &src[rows.clone()];
+            let cf = &coef[bt * w2 + k0..bt * w2 + k0 + W];
+            for (a, &f) in acc.iter_mut().zip(cf) {
+                for (o, v) in a.iter_mut().zip(src) {
+                    *o += f * v;
+                }
+            }
+        }
+        for (kk, a) in acc.iter().enumerate() {
+            rest[kk * ld..(kk + 1) * ld][rows.clone()].copy_from_slice(a);
+        }
+    }
+}
+
+/// The input terms of a sub-step, `Γ u + Σ_d Γ_d c_d` (eq. 17; the `Γ_d`,
+/// restricted to the unbalance columns, for the cubic Hermite input only),
+/// as one matrix `[Γ[:, cols] Γ_1 Γ_2 Γ_3 0…]` padded with zero columns
+/// to a multiple of 4, for one pass of [`add_columns`]: the same terms in
+/// the same order as the separate products (a zero term changes no sum).
+fn input_matrix(gamma0: &DMatrix<f64>, gamma_hi: &[DMatrix<f64>], cols: &[usize]) -> DMatrix<f64> {
+    let (n0, m_u) = (cols.len(), gamma_hi.first().map_or(0, |g| g.ncols()));
+    let k = n0 + gamma_hi.len() * m_u;
+    DMatrix::from_fn(gamma0.nrows(), k.div_ceil(4) * 4, |i, c| {
+        if c < n0 {
+            gamma0[(i, cols[c])]
+        } else if c < k {
+            gamma_hi[(c - n0) / m_u][(i, (c - n0) % m_u)]
+        } else {
+            0.0
+        }
+    })
+}
+
 impl ModalForm {
+    // The rotor, the sampling and the three column sets of the input
+    // matrix, all set up by `RotorProcess::new`.
+    #[allow(clippy::too_many_arguments)]
     fn new(
         rotor: &Rotor,
         planes: &[ContactPlane],
@@ -167,6 +366,7 @@ impl ModalForm {
         substeps: usize,
         unbalance_cols: &[usize],
         contact_cols: &[usize],
+        input_cols: &[usize],
     ) -> Result<Self, EkfError> {
         let bd = rotor_model::block_diagonalize(rotor.state_matrix()).map_err(|e| EkfError::BadSetting {
             name: "coordinates".into(),
@@ -192,7 +392,7 @@ impl ModalForm {
             blocks.push(phi_b);
         }
         let phi = BlockDiagonalMatrix::new(blocks)?;
-        let gamma_hi = gamma_full
+        let gamma_hi: Vec<DMatrix<f64>> = gamma_full
             .iter()
             .map(|g| DMatrix::from_fn(n_eta, unbalance_cols.len(), |i, c| g[(i, unbalance_cols[c])]))
             .collect();
@@ -245,7 +445,14 @@ impl ModalForm {
             c[(4 * q + 3, n_eta + 2 * q + 1)] = 1.0;
         }
         let cw: Vec<DMatrix<f64>> = w.iter().map(|wl| &c * wl).collect();
-        let cpow: Vec<DMatrix<f64>> = powers.iter().map(|pl| &c * pl.to_dense()).collect();
+        let cpow_t: Vec<DMatrix<f64>> = powers
+            .iter()
+            .map(|pl| {
+                let cp = &c * pl.to_dense();
+                DMatrix::from_fn(n_eta, 2 * p, |i, k| cp[(4 * (k / 2) + k % 2, i)])
+            })
+            .collect();
+        let rho_ld = n.div_ceil(RHO_CHUNK) * RHO_CHUNK;
         // Compression of [W_0 … W_{N-1}] (N > 1 only).
         let (q_basis, b_coef) = if substeps > 1 {
             let mut all = DMatrix::zeros(n, 2 * p * substeps);
@@ -271,28 +478,39 @@ impl ModalForm {
         };
         Ok(Self {
             cw,
-            cpow,
+            cpow_t,
+            bstack: DMatrix::zeros(2 * p * substeps, q_basis.ncols()),
             q_basis,
             b_coef,
-            rho: DMatrix::zeros(n, 2 * p * substeps),
+            rho: vec![0.0; rho_ld * 2 * p * substeps],
+            rho_ld,
+            coef: vec![0.0; 4 * p * p * substeps],
             motion_t: motion.transpose(),
             block_sizes: bd.block_sizes(),
             t: bd.t,
             t_inv: bd.t_inv,
             condition: bd.condition,
             phi,
-            gamma0,
-            gamma_hi,
+            gin: input_matrix(&gamma0, &gamma_hi, input_cols),
             base,
             w,
-            jf: vec![[[0.0; 4]; 2]; substeps * p],
-            touching: vec![false; substeps * p],
-            z_next: DVector::zeros(n_eta),
-            jj: DMatrix::zeros(2 * p, 4 * p),
-            first: DMatrix::zeros(2 * p, n),
-            coef: DMatrix::zeros(2 * p, 2 * p),
-            bstack: DMatrix::zeros(0, 0),
         })
+    }
+
+    /// Motion of plane `p`'s node for the modal state `z`: rows of `T`
+    /// times `z`.
+    fn node_motion(&self, p: usize, z: &[f64]) -> NodeMotion {
+        let n_eta = z.len();
+        let dot = |r: usize| {
+            let col = &self.motion_t.as_slice()[(4 * p + r) * n_eta..(4 * p + r + 1) * n_eta];
+            col.iter().zip(z).map(|(a, b)| a * b).sum::<f64>()
+        };
+        NodeMotion {
+            y: dot(0),
+            x: dot(1),
+            vy: dot(2),
+            vx: dot(3),
+        }
     }
 }
 
@@ -354,7 +572,20 @@ impl RotorProcess {
             powers[substeps].clone()
         };
         let r = jac_columns.len();
+        let pow_rows = powers
+            .iter()
+            .map(|pl| DMatrix::from_fn(n, r, |i, row| pl[(jac_columns[row], i)]))
+            .collect();
         let contact_cols: Vec<usize> = layout.contacts.iter().map(|c| c.start).collect();
+        let mut input_cols: Vec<usize> = unbalance_cols
+            .iter()
+            .copied()
+            .chain(layout.gravity)
+            .chain(contact_cols.iter().flat_map(|&c| [c, c + 1]))
+            .collect();
+        input_cols.sort_unstable();
+        let n_planes = planes.len();
+        let gin = input_matrix(&gamma0, &gamma_hi, &input_cols);
         let modal = match settings.coordinates {
             Coordinates::Physical => None,
             Coordinates::Modal => Some(Box::new(ModalForm::new(
@@ -365,6 +596,7 @@ impl RotorProcess {
                 substeps,
                 &unbalance_cols,
                 &contact_cols,
+                &input_cols,
             )?)),
         };
         Ok(Self {
@@ -383,13 +615,22 @@ impl RotorProcess {
             contact_cols,
             unbalance_cols,
             phi,
+            gin_cols: (0..gin.ncols()).collect(),
+            vin: vec![0.0; gin.ncols()],
+            gin,
             gamma0,
-            gamma_hi,
             jac_columns,
             powers,
             base,
-            cache: None,
+            pow_rows,
+            input_cols,
+            tail_cols: (1..n_eta).collect(),
+            cache_step: None,
+            cache_x: DVector::zeros(n),
             contact_at: vec![false; substeps],
+            jf: vec![[[0.0; 4]; 2]; substeps * n_planes],
+            touching: vec![false; substeps * n_planes],
+            motions: vec![NodeMotion::default(); n_planes],
             d_pool: (0..substeps).map(|_| DMatrix::zeros(n, r)).collect(),
             eta: DVector::zeros(n_eta),
             eta_next: DVector::zeros(n_eta),
@@ -398,7 +639,7 @@ impl RotorProcess {
             rows: DMatrix::zeros(r, n),
             lr_rows: DMatrix::zeros(r * substeps, n),
             lr_w: DMatrix::zeros(n, r * substeps),
-            lr_small: DMatrix::zeros(r, r),
+            lr_small: vec![0.0; substeps * r * r],
             contact_list: Vec::with_capacity(substeps),
             planes,
             contact_substeps: 0,
@@ -560,13 +801,17 @@ impl RotorProcess {
         debug_assert!(m_u == 2 * cfg.unbalance.len());
     }
 
+    /// The sub-steps of one sample (see the module docs), in the
+    /// process's coordinates: physical `η ← Φ_h η + Γ_h u`, or modal
+    /// `z ← Φ_m z + Γ_m u` with the node motion from rows of `T`. The
+    /// inputs and the contact law are shared ([`Self::contact_inputs`]);
+    /// the contact derivatives of each (sub-step, plane) are kept for the
+    /// Jacobian, and the physical `D_j` filled from them.
     fn run(&mut self, step: u64, x: &DVector<f64>) {
-        if self.modal.is_some() {
-            self.run_modal(step, x);
-            return;
-        }
         let n_eta = self.n_eta;
+        let np = self.planes.len();
         let t0 = self.time(step);
+        let modal = self.modal.take();
         self.eta.copy_from(&x.rows(0, n_eta));
         self.u0.fill(0.0);
         if let Some(g) = self.gravity_col {
@@ -576,100 +821,98 @@ impl RotorProcess {
             let t = t0 + j as f64 * self.h;
             let omega = self.speed.omega(t);
             self.set_unbalance(t);
-            self.contact_at[j] = false;
-            self.d_pool[j].fill(0.0);
-            for p in 0..self.planes.len() {
-                let plane = &self.planes[p];
-                let node = plane.node;
-                let n = self.n_dof;
-                let motion = NodeMotion {
-                    y: self.eta[dof_y(node)],
-                    x: self.eta[dof_x(node)],
-                    vy: self.eta[n + dof_y(node)],
-                    vx: self.eta[n + dof_x(node)],
-                };
-                let (ks, mu) = (x[n_eta + 2 * p], x[n_eta + 2 * p + 1]);
-                let f = contact_force(plane, motion, omega, ks, mu);
-                let cc = self.contact_cols[p];
-                self.u0[cc] = f.fy;
-                self.u0[cc + 1] = f.fx;
-                if f.in_contact {
-                    self.contact_at[j] = true;
-                    self.contact_substeps += 1;
-                    let jf = contact_jacobian(plane.clearance, motion.y, motion.x, ks, mu, f.gamma, true);
-                    let d = &mut self.d_pool[j];
-                    for c in 0..4 {
-                        for i in 0..n_eta {
-                            d[(i, 4 * p + c)] = self.gamma0[(i, cc)] * jf[0][c] + self.gamma0[(i, cc + 1)] * jf[1][c];
+            for p in 0..np {
+                self.motions[p] = match &modal {
+                    Some(m) => m.node_motion(p, self.eta.as_slice()),
+                    None => {
+                        let (node, nd) = (self.planes[p].node, self.n_dof);
+                        NodeMotion {
+                            y: self.eta[dof_y(node)],
+                            x: self.eta[dof_x(node)],
+                            vy: self.eta[nd + dof_y(node)],
+                            vx: self.eta[nd + dof_x(node)],
                         }
                     }
+                };
+            }
+            self.contact_inputs(j, omega, x);
+            match &modal {
+                Some(m) => m.phi.mul_vec(&self.eta, &mut self.eta_next),
+                None => {
+                    if self.contact_at[j] {
+                        self.fill_d(j);
+                    }
+                    let (eta, next) = (self.eta.as_slice(), self.eta_next.as_mut_slice());
+                    mul_columns(next, &self.phi, eta, &self.tail_cols);
                 }
             }
-            self.eta_next.gemv(1.0, &self.phi, &self.eta, 0.0);
-            self.eta_next.gemv(1.0, &self.gamma0, &self.u0, 1.0);
-            if self.hold == InputHold::CubicHermite {
-                for (g, c) in self.gamma_hi.iter().zip(&self.c_hi) {
-                    self.eta_next.gemv(1.0, g, c, 1.0);
-                }
+            // + Γ u (+ Σ_d Γ_d c_d), one pass: [u(cols); c_1; c_2; c_3; 0…]
+            let n0 = self.input_cols.len();
+            for (v, &c) in self.vin.iter_mut().zip(&self.input_cols) {
+                *v = self.u0[c];
             }
+            let (m_u, n_hi) = match self.hold {
+                InputHold::CubicHermite => (self.unbalance_cols.len(), self.c_hi.len()),
+                InputHold::Zoh => (0, 0),
+            };
+            for (d, c) in self.c_hi.iter().enumerate().take(n_hi) {
+                self.vin[n0 + d * m_u..n0 + (d + 1) * m_u].copy_from_slice(c.as_slice());
+            }
+            let gin = modal.as_ref().map_or(&self.gin, |m| &m.gin);
+            add_columns(self.eta_next.as_mut_slice(), gin, &self.gin_cols, &self.vin);
             std::mem::swap(&mut self.eta, &mut self.eta_next);
         }
-        self.cache = Some((step, x.clone()));
+        self.modal = modal;
+        self.cache_step = Some(step);
+        self.cache_x.copy_from(x);
     }
 
-    /// [`Self::run`] in modal coordinates: the same sub-steps with
-    /// `z ← Φ_m z + Γ_m u` and the node motion from rows of `T`.
-    fn run_modal(&mut self, step: u64, x: &DVector<f64>) {
-        let n_eta = self.n_eta;
-        let t0 = self.time(step);
-        let mut m = self.modal.take().expect("modal form");
-        let np = self.planes.len();
-        self.eta.copy_from(&x.rows(0, n_eta));
-        self.u0.fill(0.0);
-        if let Some(g) = self.gravity_col {
-            self.u0[g] = 1.0;
+    /// The contact law at each plane for sub-step `j` (the node motions in
+    /// `motions`): the contact forces into `u`, and in contact the
+    /// derivatives `∂(F_y, F_x)/∂(y, x, k_s, μ)` into `jf`.
+    fn contact_inputs(&mut self, j: usize, omega: f64, x: &DVector<f64>) {
+        let (n_eta, np) = (self.n_eta, self.planes.len());
+        self.contact_at[j] = false;
+        for p in 0..np {
+            let plane = &self.planes[p];
+            let motion = self.motions[p];
+            let (ks, mu) = (x[n_eta + 2 * p], x[n_eta + 2 * p + 1]);
+            let f = contact_force(plane, motion, omega, ks, mu);
+            let cc = self.contact_cols[p];
+            self.u0[cc] = f.fy;
+            self.u0[cc + 1] = f.fx;
+            self.touching[j * np + p] = f.in_contact;
+            if f.in_contact {
+                self.contact_at[j] = true;
+                self.contact_substeps += 1;
+                self.jf[j * np + p] = contact_jacobian(plane.clearance, motion.y, motion.x, ks, mu, f.gamma, true);
+            }
         }
-        for j in 0..self.substeps {
-            let t = t0 + j as f64 * self.h;
-            let omega = self.speed.omega(t);
-            self.set_unbalance(t);
-            self.contact_at[j] = false;
-            for p in 0..np {
-                let plane = &self.planes[p];
-                let z = self.eta.as_slice();
-                let dot = |r: usize| {
-                    let col = &m.motion_t.as_slice()[(4 * p + r) * n_eta..(4 * p + r + 1) * n_eta];
-                    col.iter().zip(z).map(|(a, b)| a * b).sum::<f64>()
-                };
-                let motion = NodeMotion {
-                    y: dot(0),
-                    x: dot(1),
-                    vy: dot(2),
-                    vx: dot(3),
-                };
-                let (ks, mu) = (x[n_eta + 2 * p], x[n_eta + 2 * p + 1]);
-                let f = contact_force(plane, motion, omega, ks, mu);
-                let cc = self.contact_cols[p];
-                self.u0[cc] = f.fy;
-                self.u0[cc + 1] = f.fx;
-                m.touching[j * np + p] = f.in_contact;
-                if f.in_contact {
-                    self.contact_at[j] = true;
-                    self.contact_substeps += 1;
-                    m.jf[j * np + p] = contact_jacobian(plane.clearance, motion.y, motion.x, ks, mu, f.gamma, true);
+    }
+
+    /// `D_j[:, 4p..4p+4] = Γ_h,c ∂F_c/∂(y, x, k_s, μ)` of the planes in
+    /// contact at sub-step `j`, zero for the others (the parameter rows
+    /// stay zero).
+    fn fill_d(&mut self, j: usize) {
+        let (n_eta, np) = (self.n_eta, self.planes.len());
+        let n = self.n;
+        let d = self.d_pool[j].as_mut_slice();
+        for p in 0..np {
+            let cc = self.contact_cols[p];
+            let g_y = &self.gamma0.as_slice()[cc * n_eta..(cc + 1) * n_eta];
+            let g_x = &self.gamma0.as_slice()[(cc + 1) * n_eta..(cc + 2) * n_eta];
+            let jf = self.jf[j * np + p];
+            for c in 0..4 {
+                let col = &mut d[(4 * p + c) * n..(4 * p + c) * n + n_eta];
+                if self.touching[j * np + p] {
+                    for ((o, a), b) in col.iter_mut().zip(g_y).zip(g_x) {
+                        *o = a * jf[0][c] + b * jf[1][c];
+                    }
+                } else {
+                    col.fill(0.0);
                 }
             }
-            m.phi.mul_vec(&self.eta, &mut m.z_next);
-            m.z_next.gemv(1.0, &m.gamma0, &self.u0, 1.0);
-            if self.hold == InputHold::CubicHermite {
-                for (g, c) in m.gamma_hi.iter().zip(&self.c_hi) {
-                    m.z_next.gemv(1.0, g, c, 1.0);
-                }
-            }
-            std::mem::swap(&mut self.eta, &mut m.z_next);
         }
-        self.modal = Some(m);
-        self.cache = Some((step, x.clone()));
     }
 
     /// `values ← [L | R]` of `Λ_N = Φ^N + L Rᵀ` in modal coordinates (see
@@ -678,72 +921,94 @@ impl RotorProcess {
     /// contact terms than the rank `k` of `[W_0 … W_{N-1}]`, the compressed
     /// form `L = Q`, `R = Σ_j ρ_jᵀ B_{N-1-j}ᵀ` (rank `k`) is used instead.
     ///
-    /// `ρ_j = J_j (C Φ^j) + Σ_{i<j} (J_j (C W_{j-1-i})) ρ_i`: the
-    /// coefficients are `2p × 2p` products of constants, so a pair costs
-    /// one `2p × 2p` by `2p × n` product.
+    /// `ρ_j = J_j (C Φ^j) + Σ_{i<j} (J_j (C W_{j-1-i})) ρ_i`: `J_j` is
+    /// `2 × 4` per plane, so the first term is two columns of `C Φ^j` per
+    /// row (the `k_s, μ` rows of `C Φ^j` are unit rows), the coefficients
+    /// `J_j (C W_l)` are `2p × 2p` products of constants, and the pair
+    /// terms are accumulated in chunks of [`RHO_CHUNK`] rows held in
+    /// registers, `b` and then the columns of `ρ_i` in order. The sums are
+    /// those of the general products (`J_j` padded with the zeros of the
+    /// other planes) term by term, so the result is the same to the bit.
     fn modal_jacobian(&mut self, values: &mut DMatrix<f64>) {
         let mut m = self.modal.take().expect("modal form");
         let n_sub = self.substeps;
         let np = self.planes.len();
         let w2 = 2 * np;
         let rank = w2 * n_sub;
-        let n = self.n;
+        let (n, n_eta, ld) = (self.n, self.n_eta, m.rho_ld);
         self.contact_list.clear();
         self.contact_list.extend((0..n_sub).filter(|&j| self.contact_at[j]));
         let c = self.contact_list.len();
         for a in 0..c {
             let j = self.contact_list[a];
-            // J_j as a 2p × 4p matrix
-            m.jj.fill(0.0);
+            // ρ_a = J_j (C Φ^j), columns a w2 .. (a + 1) w2
+            let cp = m.cpow_t[j].as_slice();
             for q in 0..np {
-                if m.touching[j * np + q] {
-                    for r in 0..2 {
-                        for k in 0..4 {
-                            m.jj[(2 * q + r, 4 * q + k)] = m.jf[j * np + q][r][k];
+                let touching = self.touching[j * np + q];
+                for (r, f) in self.jf[j * np + q].iter().enumerate() {
+                    let col = &mut m.rho[(a * w2 + 2 * q + r) * ld..(a * w2 + 2 * q + r + 1) * ld];
+                    col.fill(0.0);
+                    if touching {
+                        let (cy, cx) = (&cp[2 * q * n_eta..], &cp[(2 * q + 1) * n_eta..]);
+                        for ((o, y), x) in col[..n_eta].iter_mut().zip(cy).zip(cx) {
+                            *o = f[0] * y + f[1] * x;
+                        }
+                        col[n_eta + 2 * q] = f[2];
+                        col[n_eta + 2 * q + 1] = f[3];
+                    }
+                }
+            }
+            if a == 0 {
+                continue;
+            }
+            // coef_b = J_j (C W_{j-1-i_b}) (w2 × w2), stored as [b][t][row]
+            for b in 0..a {
+                let cw = &m.cw[j - 1 - self.contact_list[b]];
+                for t in 0..w2 {
+                    for q in 0..np {
+                        for r in 0..2 {
+                            let f = &self.jf[j * np + q][r];
+                            let v = if self.touching[j * np + q] {
+                                f[0] * cw[(4 * q, t)]
+                                    + f[1] * cw[(4 * q + 1, t)]
+                                    + f[2] * cw[(4 * q + 2, t)]
+                                    + f[3] * cw[(4 * q + 3, t)]
+                            } else {
+                                0.0
+                            };
+                            m.coef[(b * w2 + t) * w2 + 2 * q + r] = v;
                         }
                     }
                 }
             }
-            // ρ_j = J_j (C Φ^j)  (2p × n), stored as columns of `rho`
-            m.first.gemm(1.0, &m.jj, &m.cpow[j], 0.0);
-            for k in 0..w2 {
-                m.rho.column_mut(a * w2 + k).copy_from(&m.first.row(k).transpose());
-            }
-            for b in 0..a {
-                let i = self.contact_list[b];
-                m.coef.gemm(1.0, &m.jj, &m.cw[j - 1 - i], 0.0);
-                // rho[:, a] (n × 2p) += rho[:, b] (n × 2p) coefᵀ, as
-                // 2p × 2p column updates (no n × 2p product set-up)
-                let (done, mut rest) = m.rho.columns_range_pair_mut(0..a * w2, a * w2..(a + 1) * w2);
+            // ρ_a += Σ_b ρ_b coef_bᵀ, chunk by chunk of rows (one plane:
+            // both columns of ρ_a in one pass)
+            let (done, rest) = m.rho.split_at_mut(a * w2 * ld);
+            let coef = &m.coef[..a * w2 * w2];
+            if w2 == 2 {
+                accumulate_pairs::<2>(done, &mut rest[..2 * ld], coef, w2, 0);
+            } else {
                 for k in 0..w2 {
-                    let mut dst = rest.column_mut(k);
-                    for t in 0..w2 {
-                        let (cf, src) = (m.coef[(k, t)], done.column(b * w2 + t));
-                        for (o, v) in dst.as_mut_slice().iter_mut().zip(src.as_slice()) {
-                            *o += cf * v;
-                        }
-                    }
+                    accumulate_pairs::<1>(done, &mut rest[k * ld..(k + 1) * ld], coef, w2, k);
                 }
             }
         }
         let k = m.q_basis.ncols();
         if n_sub > 1 && c * w2 > k {
-            values.columns_mut(0, k).copy_from(&m.q_basis);
+            values.as_mut_slice()[..n * k].copy_from_slice(m.q_basis.as_slice());
             // R = Σ_a ρ_a B_{N-1-j_a}ᵀ as one product [ρ_0 … ρ_{c-1}] [B…ᵀ; …]
-            if m.bstack.shape() != (rank, k) {
-                m.bstack = DMatrix::zeros(rank, k);
-            }
             for a in 0..c {
-                let j = self.contact_list[a];
-                m.bstack
-                    .rows_mut(a * w2, w2)
-                    .copy_from(&m.b_coef[n_sub - 1 - j].transpose());
+                let b = &m.b_coef[n_sub - 1 - self.contact_list[a]];
+                for t in 0..w2 {
+                    for col in 0..k {
+                        m.bstack[(a * w2 + t, col)] = b[(col, t)];
+                    }
+                }
             }
-            let n = values.nrows();
             faer::linalg::matmul::matmul(
                 faer::MatMut::from_column_major_slice_mut(&mut values.as_mut_slice()[rank * n..(rank + k) * n], n, k),
                 faer::Accum::Add,
-                faer::MatRef::from_column_major_slice(&m.rho.as_slice()[..c * w2 * n], n, c * w2),
+                faer::MatRef::from_column_major_slice_with_stride(&m.rho[..c * w2 * ld], n, c * w2, ld),
                 faer::MatRef::from_column_major_slice_with_stride(m.bstack.as_slice(), c * w2, k, rank),
                 1.0,
                 faer::Par::Seq,
@@ -751,13 +1016,13 @@ impl RotorProcess {
         } else {
             for a in 0..c {
                 let j = self.contact_list[a];
-                values.columns_mut(a * w2, w2).copy_from(&m.w[n_sub - 1 - j]);
-                values
-                    .columns_mut(rank + a * w2, w2)
-                    .copy_from(&m.rho.columns(a * w2, w2));
+                values.as_mut_slice()[a * w2 * n..(a + 1) * w2 * n].copy_from_slice(m.w[n_sub - 1 - j].as_slice());
+                for t in 0..w2 {
+                    let src = &m.rho[(a * w2 + t) * ld..(a * w2 + t) * ld + n];
+                    values.column_mut(rank + a * w2 + t).copy_from_slice(src);
+                }
             }
         }
-        let _ = n;
         self.modal = Some(m);
     }
 
@@ -780,40 +1045,74 @@ impl RotorProcess {
     /// `values ← Λ_N` in the low-rank form of the module docs. The terms
     /// `(Φ^{N-1-j} D_j) R_j` are stacked, `W = [W_1 … W_c]` (`n × c r`) and
     /// `R = [R_1; …; R_c]` (`c r × n`), and added as one product `W R`.
+    ///
+    /// The small products are plain loops over contiguous columns that sum
+    /// in the order of nalgebra's `dot` and `gemv` (the previous kernels),
+    /// term by term, so the Jacobian is the same to the bit: `Φ^l[J, :]` is
+    /// read from its precomputed transpose, and the zero parameter rows of
+    /// `D_j` are skipped (a zero term changes no sum).
     fn low_rank_product(&mut self, values: &mut DMatrix<f64>) {
         let n_sub = self.substeps;
         self.contact_list.clear();
         self.contact_list.extend((0..n_sub).filter(|&j| self.contact_at[j]));
         values.copy_from(&self.powers[n_sub]);
+        let (n, n_eta) = (self.n, self.n_eta);
         let r = self.jac_columns.len();
         let c = self.contact_list.len();
+        let ld = self.lr_rows.nrows();
         for a in 0..c {
             let j = self.contact_list[a];
             // R_j = Φ^j[J, :] + Σ_{i < j} (Φ^{j-1-i}[J, :] D_i) R_i
-            for (row, &col) in self.jac_columns.iter().enumerate() {
-                self.lr_rows.row_mut(a * r + row).copy_from(&self.powers[j].row(col));
+            let rows = self.lr_rows.as_mut_slice();
+            for (row, src) in self.pow_rows[j].as_slice().chunks_exact(n).enumerate() {
+                for (col, v) in src.iter().enumerate() {
+                    rows[col * ld + a * r + row] = *v;
+                }
             }
+            // small_b = Φ^{j-1-i}[J, :] D_i (r × r), as [b][row][k]
             for b in 0..a {
                 let i = self.contact_list[b];
-                let (power, d) = (&self.powers[j - 1 - i], &self.d_pool[i]);
-                for (row, &col) in self.jac_columns.iter().enumerate() {
+                let (pr, d) = (self.pow_rows[j - 1 - i].as_slice(), self.d_pool[i].as_slice());
+                for row in 0..r {
+                    let p_row = &pr[row * n..row * n + n_eta];
                     for k in 0..r {
-                        self.lr_small[(row, k)] = power.row(col).dot(&d.column(k).transpose());
+                        let mut acc = 0.0;
+                        for (x, y) in p_row.iter().zip(&d[k * n..k * n + n_eta]) {
+                            acc += x * y;
+                        }
+                        self.lr_small[(b * r + row) * r + k] = acc;
                     }
                 }
-                let (done, mut rest) = self.lr_rows.rows_range_pair_mut(0..a * r, a * r..(a + 1) * r);
-                rest.gemm(1.0, &self.lr_small, &done.rows(b * r, r), 1.0);
             }
-            // W_j = Φ^{N-1-j} D_j
-            self.lr_w
-                .columns_mut(a * r, r)
-                .gemm(1.0, &self.powers[n_sub - 1 - j], &self.d_pool[j], 0.0);
+            for col in 0..n {
+                let (done, rest) = rows[col * ld..col * ld + (a + 1) * r].split_at_mut(a * r);
+                for (row, dst) in rest.iter_mut().enumerate() {
+                    let mut acc = *dst;
+                    for b in 0..a {
+                        let small = &self.lr_small[(b * r + row) * r..(b * r + row + 1) * r];
+                        for (cf, v) in small.iter().zip(&done[b * r..(b + 1) * r]) {
+                            acc += cf * v;
+                        }
+                    }
+                    *dst = acc;
+                }
+            }
+            // W_j = Φ^{N-1-j} D_j (n × r)
+            let w = &mut self.lr_w.as_mut_slice()[a * r * n..(a + 1) * r * n];
+            let d = self.d_pool[j].as_slice();
+            for k in 0..r {
+                let dk = &d[k * n..k * n + n_eta];
+                mul_columns(
+                    &mut w[k * n..(k + 1) * n],
+                    &self.powers[n_sub - 1 - j],
+                    dk,
+                    &self.tail_cols,
+                );
+            }
         }
         if c == 0 {
             return;
         }
-        let n = values.nrows();
-        let ld = self.lr_rows.nrows();
         let dst = faer::MatMut::from_column_major_slice_mut(values.as_mut_slice(), n, n);
         let w = faer::MatRef::from_column_major_slice(&self.lr_w.as_slice()[..n * c * r], n, c * r);
         let rows = faer::MatRef::from_column_major_slice_with_stride(self.lr_rows.as_slice(), c * r, n, ld);
@@ -891,7 +1190,7 @@ impl ProcessModel for RotorProcess {
     }
 
     fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
-        let cached = matches!(&self.cache, Some((s, cx)) if *s == step && cx == x);
+        let cached = self.cache_step == Some(step) && self.cache_x == *x;
         if !cached {
             let saved = self.contact_substeps;
             self.run(step, x);
