@@ -412,14 +412,15 @@ fn lower_sweep(inputs: SweepInputs<'_>, out: &mut [f64]) {
 /// the unit test `panel_product_equals_faer`), otherwise by faer.
 fn panel_product(p: &[f64], g: &[f64], out: &mut [f64], n: usize, c: usize) {
     #[cfg(target_arch = "x86_64")]
-    if c % 4 == 0 && n >= 4 {
-        if let Some(simd) = pulp::x86::V3::try_new() {
-            simd.vectorize(
-                #[inline(always)]
-                || tile::panel_product(simd, p, &g[..n * c], &mut out[..n * c], n),
-            );
-            return;
-        }
+    if c.is_multiple_of(4)
+        && n >= 4
+        && let Some(simd) = pulp::x86::V3::try_new()
+    {
+        simd.vectorize(
+            #[inline(always)]
+            || tile::panel_product(simd, p, &g[..n * c], &mut out[..n * c], n),
+        );
+        return;
     }
     matmul(
         MatMut::from_column_major_slice_mut(&mut out[..n * c], n, c),
@@ -622,8 +623,9 @@ mod tile {
             }
         }
         let mut rest = &mut right[(i0 - j0 - 4) * n..];
-        for v in 0..V {
-            let rows = transpose(simd, [acc[0][v], acc[1][v], acc[2][v], acc[3][v]]);
+        let [a0, a1, a2, a3] = &acc;
+        for (((x0, x1), x2), x3) in a0.iter().zip(a1).zip(a2).zip(a3) {
+            let rows = transpose(simd, [*x0, *x1, *x2, *x3]);
             for r in rows {
                 let (row, tail) = rest.split_at_mut(n);
                 store(&mut row[j0..j0 + 4], 0, r);
