@@ -188,24 +188,27 @@ impl Linear {
 
     /// One sub-step of the internal coordinates, then the physical
     /// coordinates `probe_coords` of the new state into `probe_vals`.
+    /// `inputs` = [u₀; c_hi]: the `n_u0` inputs of the input matrix, then
+    /// the Hermite coefficients.
     #[inline]
     pub(crate) fn step(
         &self,
         q: &mut DVector<f64>,
         scratch: &mut LinearScratch,
-        u0: &[f64],
-        c_hi: &[f64],
+        inputs: &[f64],
+        n_u0: usize,
         probe_coords: &[usize],
         probe_vals: &mut [f64],
     ) {
         match (self, scratch) {
             (Self::Permuted(p), LinearScratch::Permuted(s)) => {
+                let (u0, c_hi) = inputs.split_at(n_u0);
                 p.step(q, s, u0, c_hi);
                 for (v, &i) in probe_vals.iter_mut().zip(probe_coords) {
                     *v = q[p.pos[i]];
                 }
             }
-            (Self::Modal(m), LinearScratch::Modal(s)) => m.step(q, s, u0, c_hi, probe_coords, probe_vals),
+            (Self::Modal(m), LinearScratch::Modal(s)) => m.step(q, s, inputs, probe_coords, probe_vals),
             _ => unreachable!("scratch of another linear method"),
         }
     }

@@ -93,6 +93,9 @@ struct Comp {
     u0_cols: Vec<usize>,
     hi_cols: Vec<usize>,
     contact_cols: Vec<usize>,
+    /// The same columns as indices into the step's `inputs` = [u₀; c_hi]
+    /// (u0_cols, then n_u0 + hi_cols, then contact_cols).
+    gather: Vec<usize>,
 }
 
 impl Comp {
@@ -354,8 +357,15 @@ impl ModalLinear {
                 let cols: Vec<&[f64]> = b.m.chunks_exact(b.ld).collect();
                 groups.extend(groups_of(b.start, b.ld, kind, &cols));
             }
+            let gather = u0_cols
+                .iter()
+                .copied()
+                .chain(hi_cols.iter().map(|&j| b.ncols() + j))
+                .chain(comp_contact.iter().copied())
+                .collect();
             comps.push(Comp {
                 groups,
+                gather,
                 u0_cols,
                 hi_cols,
                 contact_cols: comp_contact,
@@ -458,13 +468,13 @@ impl ModalLinear {
 
     /// z ← Φ z + Γ₀ u0 + Γ_hi c_hi, block by block, then the physical
     /// coordinates `probe_coords` of the new state into `probe_vals`; one
-    /// `pulp` dispatch for the whole sub-step.
+    /// `pulp` dispatch for the whole sub-step. `inputs` = [u₀; c_hi] (the
+    /// columns of the input matrix, then the Hermite coefficients).
     pub(crate) fn step(
         &self,
         q: &mut DVector<f64>,
         s: &mut ModalScratch,
-        u0: &[f64],
-        c_hi: &[f64],
+        inputs: &[f64],
         probe_coords: &[usize],
         probe_vals: &mut [f64],
     ) {
@@ -474,8 +484,7 @@ impl ModalLinear {
             z: q.as_slice(),
             next: next.as_mut_slice(),
             w_in,
-            u0,
-            c_hi,
+            inputs,
             probe_coords,
             probe_vals,
         });
@@ -489,8 +498,7 @@ struct StepOp<'a> {
     z: &'a [f64],
     next: &'a mut [f64],
     w_in: &'a mut [f64],
-    u0: &'a [f64],
-    c_hi: &'a [f64],
+    inputs: &'a [f64],
     probe_coords: &'a [usize],
     probe_vals: &'a mut [f64],
 }
@@ -505,24 +513,16 @@ impl pulp::WithSimd for StepOp<'_> {
             z,
             next,
             w_in,
-            u0,
-            c_hi,
+            inputs,
             probe_coords,
             probe_vals,
         } = self;
         for c in &me.comps {
-            let (n0, n1) = (c.u0_cols.len(), c.u0_cols.len() + c.hi_cols.len());
-            for (slot, &j) in w_in.iter_mut().zip(&c.u0_cols) {
-                *slot = u0[j];
+            let n1 = c.u0_cols.len() + c.hi_cols.len();
+            for (slot, &j) in w_in.iter_mut().zip(&c.gather) {
+                *slot = inputs[j];
             }
-            for (slot, &j) in w_in[n0..].iter_mut().zip(&c.hi_cols) {
-                *slot = c_hi[j];
-            }
-            let mut touching = false;
-            for (slot, &j) in w_in[n1..].iter_mut().zip(&c.contact_cols) {
-                *slot = u0[j];
-                touching |= u0[j] != 0.0;
-            }
+            let touching = w_in[n1..c.n_in()].iter().any(|&f| f != 0.0);
             // while the contact forces are zero their columns add ±0: left out
             let w = &w_in[..if touching { c.n_in() } else { n1 }];
             for g in &c.groups {
@@ -685,7 +685,8 @@ mod tests {
             }
             z = next;
             let want = &bd.t * &z;
-            m.step(&mut q, &mut s, &u0, &c_hi, &probes, &mut vals);
+            let inputs: Vec<f64> = u0.iter().chain(&c_hi).copied().collect();
+            m.step(&mut q, &mut s, &inputs, &probes, &mut vals);
             m.to_physical_into(&q, &mut got);
             let err = (&got - &want).amax() / want.amax();
             println!("contact {contact:?}: {err:.2e}");

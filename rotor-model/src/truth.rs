@@ -150,8 +150,10 @@ pub struct TruthIntegrator {
     probe_vals: Vec<f64>,
     monitor: usize,
     unbalance_cols: Vec<usize>,
-    u0: Vec<f64>,
-    c_hi: Vec<f64>,
+    /// The inputs of the sub-step: u₀ (`n_u0` values, the columns of the
+    /// input matrix), then the Hermite coefficients c_hi.
+    inputs: Vec<f64>,
+    n_u0: usize,
     /// Ω, Ω̇, φ and the unbalance forces and rates at the end of the last
     /// sub-step, reused as the start of the next (the same pure functions
     /// of the same arguments, so the same bits; see [`Carry`]).
@@ -240,8 +242,8 @@ impl TruthIntegrator {
         let scratch = linear.scratch();
         let mut me = Self {
             rotor: rotor.clone(),
-            u0: vec![0.0; layout.n_inputs],
-            c_hi: vec![0.0; 3 * unbalance_cols.len()],
+            inputs: vec![0.0; layout.n_inputs + 3 * unbalance_cols.len()],
+            n_u0: layout.n_inputs,
             unbalance_cols,
             settings,
             linear,
@@ -604,7 +606,8 @@ impl TruthIntegrator {
             && self.carry.omega.to_bits() == omega0.to_bits()
             && self.carry.omega_dot.to_bits() == domega0.to_bits()
             && self.carry.phi.to_bits() == phi0.to_bits();
-        self.u0.iter_mut().for_each(|v| *v = 0.0);
+        let n_u0 = self.n_u0;
+        self.inputs[..n_u0].iter_mut().for_each(|v| *v = 0.0);
         // unbalance: cubic Hermite on [0, h] → Taylor coefficients c0..c3
         let cfg = self.rotor.config();
         let m_u = self.unbalance_cols.len();
@@ -619,9 +622,9 @@ impl TruthIntegrator {
             let hu = hermite_from_ends(start, end, h);
             for comp in 0..2 {
                 let col = 2 * i + comp;
-                self.u0[self.unbalance_cols[col]] = hu.value[comp];
+                self.inputs[self.unbalance_cols[col]] = hu.value[comp];
                 for (j, c) in hu.taylor.iter().enumerate() {
-                    self.c_hi[j * m_u + col] = c[comp];
+                    self.inputs[n_u0 + j * m_u + col] = c[comp];
                 }
             }
         }
@@ -631,11 +634,11 @@ impl TruthIntegrator {
         self.carry.omega_dot = domega1;
         self.carry.phi = phi1;
         if let Some(g) = layout.gravity {
-            self.u0[g] = 1.0;
+            self.inputs[g] = 1.0;
         }
         if let Some(cols) = &layout.external {
-            self.u0[cols.start] = self.state.external[0];
-            self.u0[cols.start + 1] = self.state.external[1];
+            self.inputs[cols.start] = self.state.external[0];
+            self.inputs[cols.start + 1] = self.state.external[1];
         }
         let t_now = self.settings.start_time + k as f64 * h;
         for (i, c) in cfg.contacts.iter().enumerate() {
@@ -661,14 +664,14 @@ impl TruthIntegrator {
                 }
             }
             let cols = &layout.contacts[i];
-            self.u0[cols.start] = f.fy;
-            self.u0[cols.start + 1] = f.fx;
+            self.inputs[cols.start] = f.fy;
+            self.inputs[cols.start + 1] = f.fx;
         }
         self.linear.step(
             &mut self.q,
             &mut self.scratch,
-            &self.u0,
-            &self.c_hi,
+            &self.inputs,
+            self.n_u0,
             &self.probe_coords,
             &mut self.probe_vals,
         );
