@@ -134,9 +134,9 @@ struct ModalForm {
     phi: BlockDiagonalMatrix,
     /// The input terms of a sub-step, see [`input_matrix`].
     gin: DMatrix<f64>,
-    /// Rows `y, x, ẏ, ẋ` of `T` at each plane's node, transposed
-    /// (`n_eta × 4 p`: contiguous rows).
-    motion_t: DMatrix<f64>,
+    /// Rows `y, x, ẏ, ẋ` of `T` at each plane's node (`4 p × n_eta`: the
+    /// four entries of a plane for one mode contiguous).
+    motion: DMatrix<f64>,
     base: Arc<BlockDiagonalMatrix>,
     /// `W_l = blockdiag(Φ_m^l, I) U`, l = 0 .. N (n × 2p).
     w: Vec<DMatrix<f64>>,
@@ -269,6 +269,36 @@ fn add_columns_impl(y: &mut [f64], a: &DMatrix<f64>, cols: &[usize], x: &[f64]) 
         for (o, v) in y.iter_mut().zip(col(c)) {
             *o += v * xc;
         }
+    }
+}
+
+/// The four dot products of [`ModalForm::node_motion`].
+struct NodeDots<'a> {
+    motion: &'a [f64],
+    stride: usize,
+    offset: usize,
+    z: &'a [f64],
+}
+
+impl pulp::WithSimd for NodeDots<'_> {
+    type Output = [f64; 4];
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f64; 4] {
+        let Self {
+            motion,
+            stride,
+            offset,
+            z,
+        } = self;
+        let mut acc = [-0.0f64; 4];
+        for (col, &zi) in motion.chunks_exact(stride).zip(z) {
+            let t = &col[offset..offset + 4];
+            for (a, tk) in acc.iter_mut().zip(t) {
+                *a += tk * zi;
+            }
+        }
+        acc
     }
 }
 
@@ -485,7 +515,7 @@ impl ModalForm {
             rho: vec![0.0; rho_ld * 2 * p * substeps],
             rho_ld,
             coef: vec![0.0; 4 * p * p * substeps],
-            motion_t: motion.transpose(),
+            motion,
             block_sizes: bd.block_sizes(),
             t: bd.t,
             t_inv: bd.t_inv,
@@ -498,19 +528,18 @@ impl ModalForm {
     }
 
     /// Motion of plane `p`'s node for the modal state `z`: rows of `T`
-    /// times `z`.
+    /// times `z`, the four dot products side by side (one SIMD lane each,
+    /// under `pulp`). Each is summed in index order from -0.0, as
+    /// `Iterator::sum` does, so the motion is the same to the bit as four
+    /// separate sums.
     fn node_motion(&self, p: usize, z: &[f64]) -> NodeMotion {
-        let n_eta = z.len();
-        let dot = |r: usize| {
-            let col = &self.motion_t.as_slice()[(4 * p + r) * n_eta..(4 * p + r + 1) * n_eta];
-            col.iter().zip(z).map(|(a, b)| a * b).sum::<f64>()
-        };
-        NodeMotion {
-            y: dot(0),
-            x: dot(1),
-            vy: dot(2),
-            vx: dot(3),
-        }
+        let [y, x, vy, vx] = pulp::Arch::new().dispatch(NodeDots {
+            motion: self.motion.as_slice(),
+            stride: self.motion.nrows(),
+            offset: 4 * p,
+            z,
+        });
+        NodeMotion { y, x, vy, vx }
     }
 }
 
