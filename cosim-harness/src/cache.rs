@@ -16,6 +16,7 @@
 //! ```text
 //! <root>/fmu/RotorContact-<key>.fmu      fmu_export::cached_fmu: key = SHA-256 of the
 //! <root>/fmu/RotorContact-<key>.fmu.sha256   library, modelDescription.xml, docs, packer version
+//! <root>/fmu/library-<path digest>.stamp the library's key while its metadata is unchanged
 //! <root>/unpacked/<key>/…                the FMU's files; key = SHA-256 of the archive's
 //! <root>/unpacked/<key>/.rotorsim-unpack.json  listing (name, size, CRC-32 of every entry)
 //! ```

@@ -12,7 +12,10 @@
 //! bytes beside it in `….fmu.sha256`; both are written under temporary
 //! names and renamed into place, so a concurrent reader sees a complete
 //! file or none, and an entry whose bytes do not match their digest
-//! (truncated, corrupted, half-replaced) is packed again.
+//! (truncated, corrupted, half-replaced) is packed again. The key of a
+//! library file that has not changed since it was last hashed is taken
+//! from a stamp of its metadata (`LibraryStamp`), so that a run does not
+//! read and hash the 25 MB library each time.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -207,9 +210,36 @@ pub const CACHE_GRACE: Duration = Duration::from_secs(60);
 /// SHA-256 of the library and one of the cached archive when the entry is
 /// reused.
 pub fn cached_fmu(library: &Path, cache_dir: &Path) -> Result<CachedFmu, PackError> {
+    model_description().validate()?;
+    let meta = std::fs::metadata(library)
+        .ok()
+        .filter(std::fs::Metadata::is_file)
+        .ok_or_else(|| PackError::MissingLibrary {
+            path: library.to_owned(),
+        })?;
+    std::fs::create_dir_all(cache_dir).map_err(io(cache_dir))?;
+    // The key of a library file seen before, unchanged since (see
+    // `LibraryStamp`): no need to read and hash its bytes again.
+    let stamp = LibraryStamp::new(library, &meta, cache_dir);
+    if let Some(key) = stamp.as_ref().and_then(LibraryStamp::recorded_key) {
+        let name = format!("{MODEL_IDENTIFIER}-{key}.fmu");
+        let (path, sidecar) = (cache_dir.join(&name), cache_dir.join(format!("{name}.sha256")));
+        if verify(&path, &sidecar) {
+            if let Ok(f) = std::fs::File::options().write(true).open(&sidecar) {
+                let _ = f.set_modified(SystemTime::now());
+            }
+            return Ok(CachedFmu {
+                path,
+                key,
+                packed: false,
+            });
+        }
+    }
     let so = read_library(library)?;
     let key = pack_key(&so);
-    std::fs::create_dir_all(cache_dir).map_err(io(cache_dir))?;
+    if let Some(stamp) = &stamp {
+        stamp.record(&key);
+    }
     let name = format!("{MODEL_IDENTIFIER}-{key}.fmu");
     let path = cache_dir.join(&name);
     let sidecar = cache_dir.join(format!("{name}.sha256"));
@@ -242,6 +272,91 @@ pub fn cached_fmu(library: &Path, cache_dir: &Path) -> Result<CachedFmu, PackErr
         key,
         packed: true,
     })
+}
+
+/// What identifies the bytes of a library file without reading them: its
+/// length, modification and status-change times (s, ns), inode and device,
+/// and the digest of the packer's other inputs (`PACKER_VERSION`,
+/// `modelDescription.xml`, the documentation: they come with the code of
+/// this process). Any write to the file changes its status-change time, a
+/// replacement (the linker's output renamed into place) its inode. The
+/// key [`pack_key`] found for it is kept in
+/// `<cache>/library-<SHA-256 of the path>.stamp`.
+///
+/// The file system's clock is coarse (a few ms), so a write in the same
+/// tick as an earlier look would leave every field unchanged: a file
+/// modified or changed within the last [`STAMP_SETTLED`] gets no stamp and
+/// is read and hashed on every use (git's "racily clean" rule).
+struct LibraryStamp {
+    file: PathBuf,
+    text: String,
+}
+
+/// How old a library's modification and status-change times must be for
+/// its key to be recorded ([`LibraryStamp`]).
+const STAMP_SETTLED: Duration = Duration::from_secs(1);
+
+impl LibraryStamp {
+    fn new(library: &Path, meta: &std::fs::Metadata, cache_dir: &Path) -> Option<Self> {
+        use std::os::unix::fs::MetadataExt;
+        let settled = |secs: i64, nanos: i64| {
+            let t = SystemTime::UNIX_EPOCH + Duration::new(secs.max(0) as u64, nanos.clamp(0, 999_999_999) as u32);
+            SystemTime::now().duration_since(t).is_ok_and(|age| age > STAMP_SETTLED)
+        };
+        if !(settled(meta.mtime(), meta.mtime_nsec()) && settled(meta.ctime(), meta.ctime_nsec())) {
+            return None;
+        }
+        let absolute = std::fs::canonicalize(library).ok()?;
+        let mut inputs = Sha256::new();
+        inputs.update(PACKER_VERSION.to_le_bytes());
+        for (name, bytes, is_library) in entries(Vec::new()) {
+            if !is_library {
+                inputs.update((name.len() as u64).to_le_bytes());
+                inputs.update(name.as_bytes());
+                inputs.update((bytes.len() as u64).to_le_bytes());
+                inputs.update(&bytes);
+            }
+        }
+        let path_digest = hex(&Sha256::digest(absolute.as_os_str().as_encoded_bytes()));
+        Some(Self {
+            file: cache_dir.join(format!("library-{}.stamp", &path_digest[..32])),
+            text: format!(
+                "{} {} {} {} {} {} {} {} {}",
+                absolute.display(),
+                meta.len(),
+                meta.mtime(),
+                meta.mtime_nsec(),
+                meta.ctime(),
+                meta.ctime_nsec(),
+                meta.ino(),
+                meta.dev(),
+                hex(&inputs.finalize())
+            ),
+        })
+    }
+
+    /// The key recorded for this very stamp, if any.
+    fn recorded_key(&self) -> Option<String> {
+        let recorded = std::fs::read_to_string(&self.file).ok()?;
+        let (stamp, key) = recorded.trim_end().rsplit_once('\n')?;
+        (stamp == self.text && key.len() == 64 && key.bytes().all(|b| b.is_ascii_hexdigit())).then(|| key.to_owned())
+    }
+
+    /// Records `key` (temporary file and rename; failing to is harmless).
+    fn record(&self, key: &str) {
+        let dir = self.file.parent().unwrap_or(Path::new("."));
+        let name = self
+            .file
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = unique_partial(dir, &name);
+        if std::fs::write(&tmp, format!("{}\n{key}\n", self.text)).is_err()
+            || std::fs::rename(&tmp, &self.file).is_err()
+        {
+            let _ = std::fs::remove_file(&tmp);
+        }
+    }
 }
 
 /// Whether the file at `path` exists and its SHA-256 is the one in
@@ -364,6 +479,46 @@ mod tests {
             .filter(|n| n.ends_with(".partial"))
             .collect();
         assert!(left.is_empty(), "no temporary files left: {left:?}");
+    }
+
+    /// A library file unchanged for longer than `STAMP_SETTLED` is not
+    /// read again: its recorded key is used (shown by a stamp that records
+    /// another library's key); a fresh file, or one rewritten in place with
+    /// the same length, is hashed.
+    #[test]
+    fn a_settled_library_is_not_hashed_again_and_a_rewrite_is_seen() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cache = tmp.path().join("cache");
+        let stamps = || -> Vec<PathBuf> {
+            std::fs::read_dir(&cache)
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .filter(|p| p.to_string_lossy().ends_with(".stamp"))
+                .collect()
+        };
+        let lib = library(tmp.path(), "a.so", &[5u8; 40_000]);
+        let other = library(tmp.path(), "b.so", &[6u8; 40_000]);
+        let a = cached_fmu(&lib, &cache).unwrap();
+        let b = cached_fmu(&other, &cache).unwrap();
+        assert_eq!(a.key, pack_key(&[5u8; 40_000]));
+        assert!(stamps().is_empty(), "fresh files get no stamp: {:?}", stamps());
+        std::thread::sleep(STAMP_SETTLED + Duration::from_millis(200));
+        let again = cached_fmu(&lib, &cache).unwrap();
+        assert_eq!((again.key.as_str(), again.packed), (a.key.as_str(), false));
+        let stamp = stamps();
+        assert_eq!(stamp.len(), 1);
+        let text = std::fs::read_to_string(&stamp[0]).unwrap();
+        assert_eq!(text.lines().last(), Some(a.key.as_str()));
+        // The stamp is what is used: made to record b's key, it gives b's entry.
+        std::fs::write(&stamp[0], text.replace(&a.key, &b.key)).unwrap();
+        let trusted = cached_fmu(&lib, &cache).unwrap();
+        assert_eq!((trusted.key.as_str(), trusted.packed), (b.key.as_str(), false));
+        // A rewrite in place, same length: the status-change time moves, the
+        // stamp no longer matches, the bytes are hashed.
+        std::fs::write(&lib, [7u8; 40_000]).unwrap();
+        let rewritten = cached_fmu(&lib, &cache).unwrap();
+        assert_eq!(rewritten.key, pack_key(&[7u8; 40_000]));
+        assert!(rewritten.packed);
     }
 
     #[test]
