@@ -101,7 +101,8 @@ pub struct RotorProcess {
     rows: DMatrix<f64>,
     /// Low-rank form of Λ (`N > 1`): the stacked rows `R_j = Λ_j[J, :]` of
     /// the contact sub-steps, the stacked `Φ^{N-1-j} D_j`, the `r × r`
-    /// products `Φ^{j-1-i}[J, :] D_i` of one sub-step, the contact sub-steps.
+    /// products `Φ^{j-1-i}[J, :] D_i` of one sub-step (`[i][column][row]`),
+    /// the contact sub-steps.
     lr_rows: DMatrix<f64>,
     lr_w: DMatrix<f64>,
     lr_small: Vec<f64>,
@@ -268,6 +269,36 @@ fn add_columns_impl(y: &mut [f64], a: &DMatrix<f64>, cols: &[usize], x: &[f64]) 
         let xc = x[c];
         for (o, v) in y.iter_mut().zip(col(c)) {
             *o += v * xc;
+        }
+    }
+}
+
+/// The pair terms of the physical low-rank product for one plane (`r = 4`
+/// rows of `R_a` per column): the four rows side by side, one SIMD lane
+/// each, every lane summing its terms in the order of `(b, t)`.
+struct RowUpdate<'a> {
+    rows: &'a mut [f64],
+    small: &'a [f64],
+    n: usize,
+    ld: usize,
+    a: usize,
+}
+
+impl pulp::WithSimd for RowUpdate<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self { rows, small, n, ld, a } = self;
+        for col in 0..n {
+            let (done, rest) = rows[col * ld..col * ld + (a + 1) * 4].split_at_mut(a * 4);
+            let mut acc = [rest[0], rest[1], rest[2], rest[3]];
+            for (cf, &v) in small.chunks_exact(4).zip(done.iter()) {
+                for (o, c) in acc.iter_mut().zip(cf) {
+                    *o += c * v;
+                }
+            }
+            rest[..4].copy_from_slice(&acc);
         }
     }
 }
@@ -1109,21 +1140,25 @@ impl RotorProcess {
                         for (x, y) in p_row.iter().zip(&d[k * n..k * n + n_eta]) {
                             acc += x * y;
                         }
-                        self.lr_small[(b * r + row) * r + k] = acc;
+                        self.lr_small[(b * r + k) * r + row] = acc;
                     }
                 }
             }
-            for col in 0..n {
-                let (done, rest) = rows[col * ld..col * ld + (a + 1) * r].split_at_mut(a * r);
-                for (row, dst) in rest.iter_mut().enumerate() {
-                    let mut acc = *dst;
-                    for b in 0..a {
-                        let small = &self.lr_small[(b * r + row) * r..(b * r + row + 1) * r];
-                        for (cf, v) in small.iter().zip(&done[b * r..(b + 1) * r]) {
-                            acc += cf * v;
+            // R_j[:, col] += Σ_{b, t} small_b[:, t] R_b[t, col], in the order
+            // of b and then t (nalgebra's gemm of before, term by term)
+            let small = &self.lr_small[..a * r * r];
+            if r == 4 {
+                pulp::Arch::new().dispatch(RowUpdate { rows, small, n, ld, a });
+            } else {
+                for col in 0..n {
+                    let (done, rest) = rows[col * ld..col * ld + (a + 1) * r].split_at_mut(a * r);
+                    for (row, dst) in rest.iter_mut().enumerate() {
+                        let mut acc = *dst;
+                        for (bt, v) in done.iter().enumerate() {
+                            acc += small[bt * r + row] * v;
                         }
+                        *dst = acc;
                     }
-                    *dst = acc;
                 }
             }
             // W_j = Φ^{N-1-j} D_j (n × r)
