@@ -855,11 +855,18 @@ mod tests {
     }
 
     /// The paper rotor with the refinement (default): the 14×14 block of
-    /// each plane splits; its slow roots nearest −1/α become 1×1 blocks, and
-    /// what stays dense is the nearly defective part (9 and 10 states, real
-    /// parts −3.0e4 … −514, pairs up to 3.8e3 i). Measured: cond(T) 137,
-    /// T⁻¹AT − Λ 5e-16 of max|Λ|, Φ 7e-14, residual 1.4e-12 (above
-    /// `max_coupling` only where the entry is below its error bound).
+    /// each plane splits; its slow roots nearest −1/α leave the large blocks,
+    /// and what stays dense is the nearly defective part (real parts −3.0e4 …
+    /// −514, pairs up to 3.8e3 i). How far that part splits depends on the
+    /// rounding of the eigenvectors, which faer computes with the SIMD
+    /// instructions it finds at run time: measured 9 + 10 states, cond(T) 137,
+    /// on an Intel Xeon with AVX-512, and 3 + 5 + 10 states, cond(T) 223, on
+    /// an AMD EPYC with AVX2 (residual 1.4e-12 resp. 7.0e-12, above
+    /// `max_coupling` only where the entry is below its error bound). So the
+    /// test asserts what both share and what the modal step and the EKF rely
+    /// on — at most 10 states per block, at most 19 states in dense blocks
+    /// (2 × 14 before the refinement), cond(T) < 300, no crowded root in a
+    /// block of more than 3 — not the exact partition.
     #[test]
     fn paper_rotor() {
         let rotor = Rotor::new(presets::paper()).unwrap();
@@ -871,11 +878,17 @@ mod tests {
         let mut sizes = bd.block_sizes();
         sizes.sort_unstable();
         assert_eq!(sizes.iter().sum::<usize>(), 72);
-        assert_eq!(&sizes[sizes.len() - 2..], &[9, 10], "{sizes:?}");
-        // the roots closest to −1/α (the crowded ones) are all 1×1 now; the
+        assert!(sizes.last().is_some_and(|&b| b <= 10), "{sizes:?}");
+        let dense: usize = sizes.iter().filter(|&&b| b > 2).sum();
+        assert!(dense <= 19, "{dense} states in blocks larger than 2: {sizes:?}");
+        // the refinement did split both 14-state groups of the one-level decomposition
+        assert!(sizes.iter().filter(|&&b| b > 2).count() >= 2, "{sizes:?}");
+        // the roots closest to −1/α (the crowded ones) no longer sit in the
+        // large dense blocks: all 1×1 on the AVX-512 machine, all but three
+        // (−500.34, −500.13, −500.11, one 3×3 block) on the AVX2 machine; the
         // slow roots of the two lowest overdamped modes (−527, −514) stay in
         // the dense blocks with the nearly defective pairs
-        for ev in bd.eigenvalues.iter().filter(|e| e.len() > 2) {
+        for ev in bd.eigenvalues.iter().filter(|e| e.len() > 3) {
             assert_eq!(slow_roots(ev, -510.0), 0, "{ev:?}");
         }
         let ones = bd.eigenvalues.iter().filter(|e| e.len() == 1);
