@@ -168,11 +168,17 @@ fn progress_lines_when_stderr_is_not_a_terminal() {
     std::fs::write(tmp.path().join("short.toml"), text).unwrap();
     let (code, stdout, stderr) = rotorsim(tmp.path(), &["run", "short.toml", "--out", "out", "--no-plots"]);
     assert_eq!(code, 0, "stdout: {stdout}\nstderr: {stderr}");
-    let lines: Vec<&str> = stderr.lines().filter(|l| l.starts_with("rotorsim: short.toml: ")).collect();
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("rotorsim: short.toml: "))
+        .collect();
     assert_eq!(lines.len(), 10, "{stderr}");
     assert!(lines[0].contains(" 10/100 steps (10 %) in "), "{}", lines[0]);
     assert!(lines[9].contains(" 100/100 steps (100 %) in "), "{}", lines[9]);
-    let (code, _, stderr) = rotorsim(tmp.path(), &["run", "short.toml", "--out", "out", "--no-plots", "--quiet"]);
+    let (code, _, stderr) = rotorsim(
+        tmp.path(),
+        &["run", "short.toml", "--out", "out", "--no-plots", "--quiet"],
+    );
     assert_eq!(code, 0);
     assert!(!stderr.contains("steps ("), "{stderr}");
 }
