@@ -24,7 +24,7 @@ run() { echo "$*" >> "$OUT/commands.txt"; "$@"; }
 if [ -z "${ONLY_TAIL:-}" ]; then
 log "build"
 run cargo build --release -p rotor-model --example export_truth_model --example truth_profile
-run cargo build --release -p ekf --example export_paper_step
+run cargo build --release -p ekf --example export_paper_step --example modal_step_profile
 run cargo build --release -p cosim-harness --bin rotorsim
 
 log "export the model matrices for the baselines"
@@ -69,12 +69,22 @@ if command -v valgrind > /dev/null; then
     callgrind_annotate "$OUT/callgrind.truth.$m" > "$OUT/callgrind.$m.annotate.txt" 2> /dev/null || true
     head -n 40 "$OUT/callgrind.$m.annotate.txt" > "$OUT/callgrind.$m.top.txt"
   done
+  # per sub-step: the difference of a 0.4 s and the 0.8 s run (40,000 sub-steps, set-up cancels)
+  for m in blocked modal; do
+    run valgrind --tool=callgrind --callgrind-out-file="$OUT/callgrind.truth.$m.0.4" \
+      target/release/examples/truth_profile "$m" 0.4 > "$OUT/callgrind.$m.0.4.log" 2>&1
+  done
+  # EKF: the 300 steps in contact from t = 0.700 s, collected inside `contact_steps` only
+  for cfg in paper stabilised; do
+    run valgrind --tool=callgrind --callgrind-out-file="$OUT/callgrind.ekf.$cfg" --toggle-collect='*contact_steps*' \
+      target/release/examples/modal_step_profile "$cfg" modal 1 > "$OUT/callgrind.ekf.$cfg.log" 2>&1
+  done
 fi
 
 log "machine"
 {
   echo "date: $(date -u '+%Y-%m-%d %H:%M UTC')"
-  echo "cpu: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc --all) cores"
+  echo "cpu: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc --all) cores, $(grep -q avx512f /proc/cpuinfo && echo 'AVX-512' || echo 'AVX2, no AVX-512')"
   echo "rustc: $(rustc --version)"
   echo "commit: $(git rev-parse --short HEAD)"
   echo "python: $($PY --version 2>&1)"

@@ -52,6 +52,14 @@ def callgrind_total(path):
     return int(m.group(1).replace(",", "")) if m else None
 
 
+def callgrind_summary(path):
+    """Instructions of a callgrind out file (its `summary:` line), or None."""
+    if not path.exists():
+        return None
+    m = re.search(r"^summary: (\d+)", path.read_text(), re.M)
+    return int(m.group(1)) if m else None
+
+
 def callgrind_top(path, k=6):
     if not path.exists():
         return []
@@ -80,6 +88,11 @@ the 20th, then 1e-17; only those below 1e-15 are dropped), so the correction has
 whatever the number of contact sub-steps, and the predict is the block sweeps of the
 paper step plus O(n² r) terms."""
 TRUTH_DEFAULT = "Modal"
+# Instructions per step at the start of session 5 (commit 0a8a922), measured on this
+# machine with the commands of scripts/performance.sh (rerun them at that commit to check).
+BEFORE_COMMIT = "0a8a922"
+TRUTH_BEFORE = {"modal": 3352}
+EKF_BEFORE = {"paper": 177700, "stabilised": 767300}
 SWEEP_NOTES = """`modal` is `ekf::ModalBackend` on the `rotor_model::block_diagonalize` coordinates of
 the same trapezoidal step; `sparse-banded` is the sparse back end on the band LU of
 `docs/sparse-study.md`. Since session 4 `block_diagonalize` refines every block larger
@@ -87,67 +100,100 @@ than 2 × 2 at its own scale (`BlockDiagSettings::levels`, `docs/blockdiag.md`):
 roots of the overdamped modes crowd near −1/α = −500 1/s, and their individual eigenvectors
 are inaccurate at the scale of the whole matrix although most of the cluster is well
 conditioned at its own. The largest dense block per bending plane is now 10, 12, 16, 22
-states at 8, 16, 32, 64 elements (14, 26, 75, 150 before), cond(T) 137 / 172 / 748 / 7.0e3.
+states at 8, 16, 32, 64 elements (14, 26, 75, 150 before), cond(T) 137 / 172 / 748 / 7.0e3
+on session 4's Intel AVX-512 machine and 223 / 215 / 746 / 8.7e3 on session 5's AMD EPYC
+(AVX2; `cargo run --release -p rotor-model --example block_diagonal`): the grouping
+follows the rounding of faer's eigenvectors, which depends on the SIMD path it takes.
 At 128 elements no refinement step stays within cond ≤ 1e3 (the first one would take
 cond(T) from 630 to 7.5e4, and the filter with R = 1e-12 then diverges), so its 301-state
 block stays and the modal predict there is O(n b²) with b ≈ 300, not O(n²)."""
-WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where its time goes:
+WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where its time goes
+(instruction counts from the callgrind table above, AVX2 code paths):
 
-- EKF `paper` step (fastest: `modal`). Session 4 fused the modal predict and update into
-  one pass (below); callgrind (`ekf/examples/modal_step_profile paper modal 1`, 300 steps
-  in contact) counts about 178,000 instructions per step — the sweep ≈ 74k, P⁻Hᵀ from the
-  old P ≈ 33k, the dense-block products ≈ 16k, the process model ≈ 13k. The 20× filterpy
-  goal needs about a third of that: two columns per pass in the sweep, P·G and P·R as one
-  product, and a cheaper process model are the next items. The modal filter is opt-in
-  (`coordinates = "modal"`), not the default: it agrees with the physical filter to 1.0e-7
+- EKF `paper` step (fastest: `modal`). Sessions 4 and 5 took it from 296k to about 136k
+  instructions: the fused predict + update (one sweep), then in session 5 the sweep in
+  4-column register tiles (74k → 36k, bit for bit the column sweep), `P·G` and `P·R` by a
+  register-tile panel product (bit for bit faer's at these sizes) and the cheaper process
+  model (15k → 9k). What is left per step: the sweep ≈ 36k (its rank loop ≈ 12k, near the
+  floor of this formulation), `W = PΛᵀ` ≈ 8k, the larger-block faer products ≈ 7–10k, `P·G`
+  ≈ 14k, the finiteness check of P ≈ 5k (folding it into the sweep needs a change of the
+  `Backend` interface), `S` ≈ 3.5k, the zeroing of the Jacobian buffers ≈ 5k. The 20×
+  filterpy goal needs roughly another halving. The modal filter is opt-in
+  (`coordinates = "modal"`), not the default: it agrees with the physical filter to 1.1e-7
   relative in the state along the paper run into contact (test
   `ekf/tests/modal_equivalence.rs`, asserted 1e-6), not to 1e-12, because the per-block
   exponentials differ from the physical one at 1e-12 and the filter (R = 1e-12 m²)
   amplifies that, and the MHE refuses modal coordinates.
-- EKF `stabilised` / `paper` is close to the 4× limit for `modal`: the fused step made the
-  paper step cheaper than the stabilised step's process model (≈ 400k of its ≈ 767k
-  instructions: 20 sub-steps of contact Jacobians) and its low-rank set-up (≈ 140k).
-- Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (now the default) takes 3,323 instructions
-  per sub-step; its linear step with the probes 2,416, the speed profile (`expm1` + `exp`)
-  158, `atan2` of the whirl angle 142, `sin_cos` of the unbalance 138, Hermite terms,
-  inputs and bookkeeping ≈ 470. On the AVX-512 path (perf) libm is about a quarter of the
-  time. A recurrence for the unbalance's `sin_cos` and an `atan2` only when the whirl angle
-  is read would change trajectories at rounding level and the FMU's whirl outputs; not done.
-- The paper scenario through the FMU: callgrind of `fmu_paper_ekf` (6.26e9 instructions):
-  the estimator 66.9 %, the FMU's `fmi2DoStep` 29.1 %, `Plan::new` 0.5 % (4.5 % before the
-  FMU caches), CSV 1.7 %. It follows the EKF and truth figures above; with the physical
-  default coordinates the estimator is `structured-faer`, with `coordinates = "modal"`
-  (`fmu_paper_ekf_modal`) the modal back end.
+- EKF `stabilised` / `paper` (`modal`) stays within 4× because the stabilised step got
+  cheaper with the paper step: 767k → about 530k instructions (process model 399k → 194k in
+  session 5, bit for bit). Its largest items now are the back end's low-rank set-up
+  `Y = P R`, `Rᵀ Y`, `Z` (≈ 140k, fixed by the rank-20 compressed factor), the sweep with 48
+  rank terms (≈ 118k) and the 20 sub-steps' propagation (≈ 114k).
+- Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (the default) takes about 2,450 instructions
+  per sub-step (3,352 at the start of session 5, the same trajectory bit for bit): the
+  linear step with its probes ≈ 1,500 (of which the arithmetic ≈ 700, the rest loop and
+  group overhead on 32 padded rows per plane), the speed profile (`expm1` + `exp`) 158,
+  `atan2` of the whirl angle 142, `sin_cos` of the unbalance 138, the rest ≈ 470. The goal
+  needs about 1,100–1,400. Recurrences for `sin_cos` and the speed profile and an
+  unwrapping without `atan2` would save 200–300 but change the trajectory at rounding level
+  and the FMU's whirl outputs, so they need their own tolerance tests; not done.
+- The paper scenario through the FMU (`fmu_paper_ekf_modal`): callgrind of one iteration
+  (2.66e9 instructions in session 5): the FMU's `fmi2DoStep` 1.69e9, the modal EKF 0.67e9,
+  `contact_estimates` 0.05e9 (four strided rows of T per step), `Plan::new` 0.09e9, FMU
+  instantiation 0.09e9 (each instance repeats the modal set-up), CSV 0.04e9 (0.10e9 before
+  the zmij writer), the rest of the harness loop 0.02e9: the harness's own share is under
+  3 %, so what is left is the truth and the EKF above.
+- `rotorsim run paper-forward` runs both estimators of the scenario (`paper` and
+  `stabilised`) in physical coordinates; `paper-backward` is the cheaper run (14.3e9
+  against 24.8e9 instructions: forward rubs until the end, and the stabilised filter's
+  contact Jacobian dominates). Wall times several times the CPU time seen earlier were
+  machine load. The built-in scenarios stay in physical coordinates: modal ones would be
+  several times faster but move the results by about 1e-8 relative.
 - Mesh sweep: the 301-state block at 128 elements (above). A basis built from M, K, D
   (undamped modes, each mode's slow and fast root kept together as one 2 × 2 block) would
   see the structure `block_diagonalize(A)` cannot; not tried.
 - Sparse solves: the band LU wins through its layout, not through fewer flops
   (`docs/sparse-study.md`); a band Cholesky of the Schur complement is not done.
-- The machine is shared: read the ratios of one run, not the absolute times."""
-PROFILE_NOTES = """Session 4's profile pass, besides the truth sub-step above:
+- The machine is shared: read the ratios of one run, not the absolute times. The block
+  grouping of `block_diagonalize` depends on the rounding of faer's eigenvectors, which
+  depends on the SIMD instructions faer finds at run time (paper rotor: blocks 9 + 10,
+  cond(T) 137, on an Intel Xeon with AVX-512; 3 + 5 + 10, cond(T) 223, on an AMD EPYC with
+  AVX2), so instruction counts and times are comparable only on one kind of CPU."""
+PROFILE_NOTES = """Session 5's profile pass (every change bit for bit the same results, checked by state
+digests: `truth_profile` prints one of the end state, `ekf/examples/process_digest` one of
+x̂ and P after 1,000 samples in four configurations):
 
-- EKF, modal back end (`ekf/examples/modal_step_profile`, callgrind): 296k → 178k
-  instructions per `paper` step, 965k → 767k per `stabilised` step. U = P⁻Hᵀ and S are
-  formed from the OLD P (U = Λ(P ΛᵀHᵀ) + the rank terms + QHᵀ), the NIS gate is decided
-  first, and then one vectorised sweep over the lower half writes P⁺ = ΛPΛᵀ + Q + a
-  rank-(2r + 2m) term — the predict and the rank-2m Joseph form of the update, rearranged,
-  nothing dropped — into both halves (no mirror pass). Whenever the fused result could
-  differ from the separate path other than by rounding (a NaN measurement, S not positive
-  definite, a non-finite result) it is discarded and predict + update run as before. Test
-  `ekf/tests/modal_fused_step.rs`: fused against separate 1.3e-11 (state) and 1.9e-12 (P),
-  asserted 1e-9, every outcome and counter identical. Smaller items: `f64::mul_add`
-  outside a SIMD dispatch compiled to a libm call (19k per step), nalgebra's element-wise
-  `fill` and small view products (24k per stabilised step).
-- Truth, Modal: every block on whole 8-row chunks (padded, no scalar tails), the small
-  blocks' three diagonals fused with their input columns in one register pass, the contact
-  columns left out while the plane's contact force is exactly zero, the probes inside the
-  same dispatch, and the contact law skipped where the node is certainly inside the
-  clearance (y² + x² < r0²(1 − 1e-10): the same (+0, +0) force). 4,140 → 3,323
-  instructions per sub-step; Blocked 4,704 → 4,606 (the contact shortcut).
-- Harness: the packed builtin FMU and its unpacked folder are cached, keyed by SHA-256 of
-  their inputs and checked (CRC-32 of every file) on each use (`cosim-harness/README.md`,
-  "FMU caches"): loading the rotor FMU 83 ms → 12 ms; `Plan::new` 4.5 % → 0.5 % of the
-  `fmu_paper_ekf` instructions.
+- Truth, Modal: each group of 8-row chunks stores its columns contiguously
+  (`[[f64; 8]; G]` per column, no per-column index arithmetic or bounds checks); the small
+  blocks' three diagonals as three vectorised passes (written as one expression they had
+  compiled to scalar code, 440 instructions per sub-step); the inputs one slice gathered by
+  one index list per plane; the contact node's velocities computed only when the contact
+  law runs (the node not clearly inside the clearance), so the step probes 2 coordinates,
+  not 4. 3,352 → 2,447 instructions per sub-step, the linear step with its probes
+  2,416 → 1,498. Tried and slower: the probes inside the groups (2,678).
+- EKF, modal back end: the covariance sweep in tiles of 4 columns by 8 or 4 rows held in
+  AVX2 registers, each tile stored once into the lower half and once, transposed in
+  registers, into the upper half (the scalar mirror stores cost ≈ 18k per step), the same
+  FMA chain per entry as the column sweep (unit test `tile_sweep_equals_the_column_sweep`,
+  bit for bit; the column sweep remains for CPUs without AVX2/FMA); `P·G` and `P·R` by a
+  4-column register-tile product (bit for bit faer's `matmul` at n = 4..74, test
+  `panel_product_equals_faer`); `V = K S/2 − U` vectorised; no reallocation when contacts
+  switch. `paper` 177.7k → 142.1k instructions on its own.
+- EKF process model (`ekf/src/rotor_process.rs`): one sub-step loop for physical and
+  modal coordinates (the duplicated loops merged), the input terms Γu + Σ Γ_d c_d as one
+  padded matrix in one pass, the small products of the low-rank Jacobian as plain loops
+  dispatched through `pulp` without FMA that add in the order of the nalgebra kernels they
+  replace, no per-step allocation. Stabilised modal 767k → 562k on its own (process model
+  399k → 194k), paper modal process model 15k → 9k, stabilised structured-faer 3.47M → 1.59M.
+- Harness: CSV floats by zmij's shortest digits in the layout of `{:?}` (ties and layout
+  differences handed to `{:?}` itself; byte-identical `results.csv`, checked on 2 million
+  bit patterns): 890 → 369 instructions per value. The pack cache keys the library by a
+  stamp of its metadata instead of hashing the 25 MB file on every `rotorsim` start.
+- Session 4 (kept): the fused modal predict + update (one sweep from the old P, the gate
+  first, a fallback to the separate path whenever the results could differ other than by
+  rounding; `ekf/tests/modal_fused_step.rs`, asserted 1e-9), the padded modal truth step
+  and the contact-law shortcut inside the clearance, the FMU pack/unpack caches (loading
+  the rotor FMU ≈ 80 ms → 4 ms).
 - Session 3 (kept): the FMI value-reference table, no allocation per get/set, the memchr
   scan for `Py_Initialize`, the column-wise gain, the band solve's contiguous panels."""
 
@@ -279,9 +325,10 @@ def main():
     w("chain bit for bit (test `fused_products_equal_the_gemv_chain_bit_for_bit`, 77,000")
     w("sub-steps into contact). Modal is the default linear method since session 4: it agrees")
     w("with Blocked to 2.9e-11 / 4.2e-11 / 9.2e-11 of the largest displacement at 0.1 / 0.5 /")
-    w("0.67 s (test `rotor-model/tests/linear_methods.rs`, asserted 1e-9: cond(T) = 137 times")
-    w("the rounding of the exponentials; Blocked itself drifts 1.9e-11 from the static sag in")
-    w("0.1 s) and gives the same 5 s rub statistics to about 1e-10.")
+    w("0.67 s (test `rotor-model/tests/linear_methods.rs`, asserted 1e-9: cond(T) times the")
+    w("rounding of the exponentials; measured on session 4's Intel AVX-512 machine, where")
+    w("cond(T) = 137; Blocked itself drifts 1.9e-11 from the static sag in 0.1 s) and gives")
+    w("the same 5 s rub statistics to about 1e-10.")
     w("")
     w("### Regime map throughput")
     w("")
@@ -427,10 +474,9 @@ def main():
     w("`valgrind --tool=callgrind target/release/examples/truth_profile <method> 0.8` (80,000")
     w("sub-steps of the paper run-up, 3,000 of them in contact; valgrind reports no AVX-512,")
     w("so the fused kernel runs its AVX2 version here). Instructions executed, set-up included")
-    w("(for Modal the block diagonalisation; the difference of a 0.4 s and a 0.8 s run gives")
-    w("3,323 per sub-step for Modal — 4,140 before session 4's padded modal step, on the")
-    w("same block grouping — and 4,606 for Blocked, 5,047 before session 3's carry-over of")
-    w("Ω, Ω̇, φ and the unbalance between sub-steps):")
+    w("(for Modal the block diagonalisation, so the last column divides by 80,000 with the")
+    w("set-up in it; the set-up-free count per sub-step, from the difference of a 0.4 s and")
+    w("the 0.8 s run, is the table after this one):")
     w("")
     w("| linear step | instructions | per sub-step | before / this |")
     w("|---|---:|---:|---:|")
@@ -446,6 +492,25 @@ def main():
         if tot:
             w(f"| {label} | {tot:,} | {tot / 80000:,.0f} | {before / tot:.2f}× |" if before else f"| {label} | {tot:,} | {tot / 80000:,.0f} | |")
     w("")
+    per_step = []
+    for m in ("blocked", "modal"):
+        t8 = callgrind_summary(out / f"callgrind.truth.{m}")
+        t4 = callgrind_summary(out / f"callgrind.truth.{m}.0.4")
+        if t8 and t4:
+            per_step.append((f"truth sub-step, `{m}`", (t8 - t4) / 40000, "(0.8 s run − 0.4 s run) / 40,000", TRUTH_BEFORE.get(m)))
+    for cfg in ("paper", "stabilised"):
+        t = callgrind_summary(out / f"callgrind.ekf.{cfg}")
+        if t:
+            per_step.append((f"EKF `{cfg}` step, modal", t / 300, "300 steps in contact from 0.700 s", EKF_BEFORE.get(cfg)))
+    if per_step:
+        w("Instructions per step in this run (callgrind, deterministic), against the same count at")
+        w(f"the start of session 5 (commit {BEFORE_COMMIT}, measured with the same commands):")
+        w("")
+        w("| what | per step, this run | how | session 5 start | start / this |")
+        w("|---|---:|---|---:|---:|")
+        for what, v, how, b in per_step:
+            w(f"| {what} | {v:,.0f} | {how} | {b:,} | {b / v:.2f}× |" if b else f"| {what} | {v:,.0f} | {how} | | |")
+        w("")
     for m in ("blocked", "modal"):
         top = callgrind_top(out / f"callgrind.{m}.top.txt")
         if not top:
