@@ -221,19 +221,10 @@ pub fn cached_fmu(library: &Path, cache_dir: &Path) -> Result<CachedFmu, PackErr
     // The key of a library file seen before, unchanged since (see
     // `LibraryStamp`): no need to read and hash its bytes again.
     let stamp = LibraryStamp::new(library, &meta, cache_dir);
-    if let Some(key) = stamp.as_ref().and_then(LibraryStamp::recorded_key) {
-        let name = format!("{MODEL_IDENTIFIER}-{key}.fmu");
-        let (path, sidecar) = (cache_dir.join(&name), cache_dir.join(format!("{name}.sha256")));
-        if verify(&path, &sidecar) {
-            if let Ok(f) = std::fs::File::options().write(true).open(&sidecar) {
-                let _ = f.set_modified(SystemTime::now());
-            }
-            return Ok(CachedFmu {
-                path,
-                key,
-                packed: false,
-            });
-        }
+    if let Some(key) = stamp.as_ref().and_then(LibraryStamp::recorded_key)
+        && let Some(hit) = verified_entry(cache_dir, key)
+    {
+        return Ok(hit);
     }
     let so = read_library(library)?;
     let key = pack_key(&so);
@@ -243,16 +234,8 @@ pub fn cached_fmu(library: &Path, cache_dir: &Path) -> Result<CachedFmu, PackErr
     let name = format!("{MODEL_IDENTIFIER}-{key}.fmu");
     let path = cache_dir.join(&name);
     let sidecar = cache_dir.join(format!("{name}.sha256"));
-    if verify(&path, &sidecar) {
-        // Mark it used (for the pruning); failing to is harmless.
-        if let Ok(f) = std::fs::File::options().write(true).open(&sidecar) {
-            let _ = f.set_modified(SystemTime::now());
-        }
-        return Ok(CachedFmu {
-            path,
-            key,
-            packed: false,
-        });
+    if let Some(hit) = verified_entry(cache_dir, key.clone()) {
+        return Ok(hit);
     }
     let tmp = unique_partial(cache_dir, &name);
     let result = pack_to(&so, &tmp).and_then(|()| {
@@ -361,6 +344,24 @@ impl LibraryStamp {
 
 /// Whether the file at `path` exists and its SHA-256 is the one in
 /// `sidecar`.
+/// The cache entry of `key` if its archive matches its digest sidecar, marked
+/// used (the sidecar's mtime, for the pruning; failing to mark is harmless).
+fn verified_entry(cache_dir: &Path, key: String) -> Option<CachedFmu> {
+    let name = format!("{MODEL_IDENTIFIER}-{key}.fmu");
+    let (path, sidecar) = (cache_dir.join(&name), cache_dir.join(format!("{name}.sha256")));
+    if !verify(&path, &sidecar) {
+        return None;
+    }
+    if let Ok(f) = std::fs::File::options().write(true).open(&sidecar) {
+        let _ = f.set_modified(SystemTime::now());
+    }
+    Some(CachedFmu {
+        path,
+        key,
+        packed: false,
+    })
+}
+
 fn verify(path: &Path, sidecar: &Path) -> bool {
     let Ok(expected) = std::fs::read_to_string(sidecar) else {
         return false;
