@@ -231,12 +231,12 @@ pub fn cached_fmu(library: &Path, cache_dir: &Path) -> Result<CachedFmu, PackErr
     if let Some(stamp) = &stamp {
         stamp.record(&key);
     }
-    let name = format!("{MODEL_IDENTIFIER}-{key}.fmu");
-    let path = cache_dir.join(&name);
-    let sidecar = cache_dir.join(format!("{name}.sha256"));
     if let Some(hit) = verified_entry(cache_dir, key.clone()) {
         return Ok(hit);
     }
+    let name = format!("{MODEL_IDENTIFIER}-{key}.fmu");
+    let path = cache_dir.join(&name);
+    let sidecar = cache_dir.join(format!("{name}.sha256"));
     let tmp = unique_partial(cache_dir, &name);
     let result = pack_to(&so, &tmp).and_then(|()| {
         let digest = hex(&Sha256::digest(std::fs::read(&tmp).map_err(io(&tmp))?));
