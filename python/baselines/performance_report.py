@@ -88,11 +88,15 @@ the 20th, then 1e-17; only those below 1e-15 are dropped), so the correction has
 whatever the number of contact sub-steps, and the predict is the block sweeps of the
 paper step plus O(n² r) terms."""
 TRUTH_DEFAULT = "Modal"
-# Instructions per step at the start of session 5 (commit 0a8a922), measured on this
-# machine with the commands of scripts/performance.sh (rerun them at that commit to check).
-BEFORE_COMMIT = "0a8a922"
-TRUTH_BEFORE = {"modal": 3352}
-EKF_BEFORE = {"paper": 177700, "stabilised": 767300}
+# Instructions per step at the start of sessions 5 (commit 0a8a922) and 6 (commit df21037),
+# measured on the AMD EPYC (AVX2) machine with the commands of scripts/performance.sh (rerun
+# them at those commits to check).
+BEFORE = [
+    ("session 5 start", "0a8a922", {"truth sub-step, `modal`": 3352, "EKF `paper` step, modal": 177700,
+                                   "EKF `stabilised` step, modal": 767300}),
+    ("session 6 start", "df21037", {"truth sub-step, `modal`": 2447, "truth sub-step, `blocked`": 4590,
+                                   "EKF `paper` step, modal": 135596, "EKF `stabilised` step, modal": 528360}),
+]
 SWEEP_NOTES = """`modal` is `ekf::ModalBackend` on the `rotor_model::block_diagonalize` coordinates of
 the same trapezoidal step; `sparse-banded` is the sparse back end on the band LU of
 `docs/sparse-study.md`. Since session 4 `block_diagonalize` refines every block larger
@@ -497,19 +501,24 @@ def main():
         t8 = callgrind_summary(out / f"callgrind.truth.{m}")
         t4 = callgrind_summary(out / f"callgrind.truth.{m}.0.4")
         if t8 and t4:
-            per_step.append((f"truth sub-step, `{m}`", (t8 - t4) / 40000, "(0.8 s run − 0.4 s run) / 40,000", TRUTH_BEFORE.get(m)))
+            per_step.append((f"truth sub-step, `{m}`", (t8 - t4) / 40000, "(0.8 s run − 0.4 s run) / 40,000"))
     for cfg in ("paper", "stabilised"):
         t = callgrind_summary(out / f"callgrind.ekf.{cfg}")
         if t:
-            per_step.append((f"EKF `{cfg}` step, modal", t / 300, "300 steps in contact from 0.700 s", EKF_BEFORE.get(cfg)))
+            per_step.append((f"EKF `{cfg}` step, modal", t / 300, "300 steps in contact from 0.700 s"))
     if per_step:
+        starts = ", ".join(f"{label} (commit {commit})" for label, commit, _ in BEFORE)
         w("Instructions per step in this run (callgrind, deterministic), against the same count at")
-        w(f"the start of session 5 (commit {BEFORE_COMMIT}, measured with the same commands):")
+        w(f"the {starts}, measured with the same commands on the same kind of CPU:")
         w("")
-        w("| what | per step, this run | how | session 5 start | start / this |")
-        w("|---|---:|---|---:|---:|")
-        for what, v, how, b in per_step:
-            w(f"| {what} | {v:,.0f} | {how} | {b:,} | {b / v:.2f}× |" if b else f"| {what} | {v:,.0f} | {how} | | |")
+        w("| what | per step, this run | how | " + " | ".join(f"{label} | ratio" for label, _, _ in BEFORE) + " |")
+        w("|---|---:|---|" + "---:|---:|" * len(BEFORE))
+        for what, v, how in per_step:
+            cells = []
+            for _, _, counts in BEFORE:
+                b = counts.get(what)
+                cells.append(f"{b:,} | {b / v:.2f}×" if b else " | ")
+            w(f"| {what} | {v:,.0f} | {how} | " + " | ".join(cells) + " |")
         w("")
     for m in ("blocked", "modal"):
         top = callgrind_top(out / f"callgrind.{m}.top.txt")
