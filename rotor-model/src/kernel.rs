@@ -132,10 +132,15 @@ fn group_padded<const G: usize>(m: &PaddedMatrix, c0: usize, w: &[f64], y: &mut 
 }
 
 /// `Σ a_i b_i` in a fixed order, vectorised: lane k of 8 accumulators sums
-/// the entries i ≡ k (mod 8) of the first 8⌊len/8⌋ left to right; the lanes
-/// are added as a fixed tree ((s0+s4)+(s2+s6))+((s1+s5)+(s3+s7)), then the
-/// tail left to right. The order depends only on the length, never on the
-/// instruction set.
+/// the entries i ≡ k (mod 8) of the first 8⌊len/8⌋ left to right, each
+/// product added with one fused multiply–add (`f64::mul_add`: one rounding,
+/// the `vfmadd` instruction on AVX2 and AVX-512, a correctly rounded
+/// software fma on a machine without one, so the same bits everywhere);
+/// the lanes are added as a fixed tree ((s0+s4)+(s2+s6))+((s1+s5)+(s3+s7)),
+/// then the tail left to right (separate multiply and add). The order
+/// depends only on the length, never on the instruction set. (The modal
+/// step's probes; [`PaddedMatrix::mul_vec`] keeps the separate multiply and
+/// add, see the module docs.)
 pub(crate) fn dot(arch: pulp::Arch, a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len(), "dot lengths");
     arch.dispatch(Dot { a, b })
@@ -156,9 +161,45 @@ impl pulp::WithSimd for Dot<'_> {
     }
 }
 
-/// The body of [`dot`] for callers inside a `pulp` dispatch.
+/// The body of [`dot`] for callers inside a `pulp` dispatch: lengths of
+/// 8 to 64 (whole chunks) with the chunk count a compile-time constant
+/// (unrolled: the modal step's probes are rows of 48), any other length
+/// with run-time loops; the same operations in the same order.
 #[inline(always)]
 pub(crate) fn dot_inline(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "dot lengths");
+    match a.len() {
+        8 => dot_chunks::<1>(a, b),
+        16 => dot_chunks::<2>(a, b),
+        24 => dot_chunks::<3>(a, b),
+        32 => dot_chunks::<4>(a, b),
+        40 => dot_chunks::<5>(a, b),
+        48 => dot_chunks::<6>(a, b),
+        56 => dot_chunks::<7>(a, b),
+        64 => dot_chunks::<8>(a, b),
+        _ => dot_any(a, b),
+    }
+}
+
+/// [`dot_inline`] for a length of 8 C.
+#[inline(always)]
+fn dot_chunks<const C: usize>(a: &[f64], b: &[f64]) -> f64 {
+    let a: &[[f64; LANES]; C] = a.as_chunks::<LANES>().0.try_into().expect("C chunks");
+    let b: &[[f64; LANES]; C] = b.as_chunks::<LANES>().0.try_into().expect("C chunks");
+    let mut acc = [0.0f64; LANES];
+    for (x, y) in a.iter().zip(b) {
+        for k in 0..LANES {
+            acc[k] = x[k].mul_add(y[k], acc[k]);
+        }
+    }
+    let h = [acc[0] + acc[4], acc[1] + acc[5], acc[2] + acc[6], acc[3] + acc[7]];
+    let q = [h[0] + h[2], h[1] + h[3]];
+    q[0] + q[1]
+}
+
+/// [`dot_inline`] for any length.
+#[inline(always)]
+fn dot_any(a: &[f64], b: &[f64]) -> f64 {
     {
         let full = a.len() / LANES * LANES;
         let mut acc = [0.0f64; LANES];
@@ -167,7 +208,7 @@ pub(crate) fn dot_inline(a: &[f64], b: &[f64]) -> f64 {
         let (ca, cb) = (a[..full].as_chunks::<LANES>().0, b[..full].as_chunks::<LANES>().0);
         for (x, y) in ca.iter().zip(cb) {
             for k in 0..LANES {
-                acc[k] += x[k] * y[k];
+                acc[k] = x[k].mul_add(y[k], acc[k]);
             }
         }
         // ((s0+s4)+(s2+s6))+((s1+s5)+(s3+s7)) as halvings of the register.
@@ -192,13 +233,13 @@ mod tests {
     /// The vectorised dot product sums in the documented order.
     #[test]
     fn dot_in_the_documented_order() {
-        for len in [0usize, 1, 31, 32, 33, 72, 100] {
+        for len in [0usize, 1, 8, 16, 24, 31, 32, 33, 40, 48, 56, 64, 72, 100] {
             let a: Vec<f64> = (0..len).map(|i| (i as f64 * 0.37).sin() * 1e3).collect();
             let b: Vec<f64> = (0..len).map(|i| (i as f64 * 1.91).cos()).collect();
             let full = len / 8 * 8;
             let mut acc = [0.0f64; 8];
             for i in 0..full {
-                acc[i % 8] += a[i] * b[i];
+                acc[i % 8] = a[i].mul_add(b[i], acc[i % 8]);
             }
             let mut want = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
             for i in full..len {

@@ -23,13 +23,32 @@
 //!
 //! The step, per 8-row chunk, accumulated in registers and stored once
 //! (one `pulp` dispatch for the whole sub-step, `kernel.rs` style: plain
-//! loops, no fused multiply–add, the same order of operations on every
-//! instruction set):
+//! loops, the same order of operations on every instruction set). Every
+//! term after the first is one fused multiply–add, fma(a, b, acc) = a b +
+//! acc rounded once (`f64::mul_add`):
 //!
 //! ```text
-//! small blocks: y_i = ((d_i z_i + l_i z_(i−1)) + u_i z_(i+1)) + g_i0 w_0 + g_i1 w_1 + …
-//! dense block:  y_i = Σ_j φ_ij z_j (j left to right) + g_i0 w_0 + g_i1 w_1 + …
+//! small blocks: y_i = fma(g_i1, w_1, fma(g_i0, w_0, fma(u_i, z_(i+1), fma(l_i, z_(i−1), d_i z_i)))) …
+//! dense block:  y_i = fma(g_i0, w_0, fma(φ_i,b−1, z_b−1, … fma(φ_i1, z_1, φ_i0 z_0))) …
 //! ```
+//!
+//! Why fused, and why the same bits on every machine: AVX2 (x86-64-v3) and
+//! AVX-512 both have the FMA instructions, and `pulp` dispatches to one of
+//! them; `mul_add` is a correctly rounded fma by definition, so a machine
+//! without FMA (pre-2013 x86, where `pulp` runs the scalar path) computes
+//! the same bits through the software fma, only slower. A multiply–add is
+//! one instruction instead of two. Against the separate multiply and add of
+//! the kernel before (each term rounded twice) the trajectory differs at
+//! rounding level; the measured difference is in `rotor-model/README.md`
+//! and `tests/linear_methods.rs` (Modal against Blocked, whose kernel keeps
+//! the separate multiply and add).
+//!
+//! The kernels are compiled with their column counts as constants (the
+//! number of inputs NI ≤ 8 per component, once per sub-step; the Tri groups
+//! of 1..6 chunks; dense blocks of up to 16 coordinates): the column loops
+//! are unrolled, without loop counters or bounds checks per column. Any
+//! other shape runs the same operations in the same order through `group`,
+//! with run-time counts (`run_time_and_fixed_kernels_agree_bit_for_bit`).
 //!
 //! w are the component's inputs whose columns are not zero on it: u₀
 //! (gravity, unbalance, external force), the Hermite coefficients c_hi,
@@ -492,6 +511,47 @@ impl ModalLinear {
     }
 }
 
+#[cfg(test)]
+impl ModalLinear {
+    /// [`ModalLinear::step`] without probes, every group through the
+    /// run-time kernel `group` (the reference of the fixed-size kernels).
+    fn step_generic(&self, q: &mut DVector<f64>, s: &mut ModalScratch, inputs: &[f64]) {
+        struct GenericOp<'a> {
+            me: &'a ModalLinear,
+            z: &'a [f64],
+            next: &'a mut [f64],
+            w_in: &'a mut [f64],
+            inputs: &'a [f64],
+        }
+        impl pulp::WithSimd for GenericOp<'_> {
+            type Output = ();
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _simd: S) {
+                for c in &self.me.comps {
+                    let n1 = c.u0_cols.len() + c.hi_cols.len();
+                    let touching = c.gather[n1..].iter().any(|&j| self.inputs[j] != 0.0);
+                    let n_w = if touching { c.n_in() } else { n1 };
+                    for (slot, &j) in self.w_in.iter_mut().zip(&c.gather[..n_w]) {
+                        *slot = self.inputs[j];
+                    }
+                    for g in &c.groups {
+                        generic_group(g, self.z, &self.w_in[..n_w], self.next);
+                    }
+                }
+            }
+        }
+        let ModalScratch { next, w_in } = s;
+        self.arch.dispatch(GenericOp {
+            me: self,
+            z: q.as_slice(),
+            next: next.as_mut_slice(),
+            w_in,
+            inputs,
+        });
+        std::mem::swap(q, next);
+    }
+}
+
 /// One sub-step as one `pulp` operation.
 struct StepOp<'a> {
     me: &'a ModalLinear,
@@ -519,28 +579,154 @@ impl pulp::WithSimd for StepOp<'_> {
         } = self;
         for c in &me.comps {
             let n1 = c.u0_cols.len() + c.hi_cols.len();
-            for (slot, &j) in w_in.iter_mut().zip(&c.gather) {
-                *slot = inputs[j];
-            }
-            let touching = w_in[n1..c.n_in()].iter().any(|&f| f != 0.0);
             // while the contact forces are zero their columns add ±0: left out
-            let w = &w_in[..if touching { c.n_in() } else { n1 }];
-            for g in &c.groups {
-                match g.chunks {
-                    1 => group::<1>(g, z, w, next),
-                    2 => group::<2>(g, z, w, next),
-                    3 => group::<3>(g, z, w, next),
-                    4 => group::<4>(g, z, w, next),
-                    5 => group::<5>(g, z, w, next),
-                    _ => group::<MAX_GROUP>(g, z, w, next),
-                }
+            let touching = c.gather[n1..].iter().any(|&j| inputs[j] != 0.0);
+            let n_w = if touching { c.n_in() } else { n1 };
+            macro_rules! by_inputs {
+                ($($ni:literal)*) => {
+                    match n_w {
+                        $($ni => comp_fixed::<$ni>(c, z, inputs, next),)*
+                        _ => {
+                            for (slot, &j) in w_in.iter_mut().zip(&c.gather[..n_w]) {
+                                *slot = inputs[j];
+                            }
+                            for g in &c.groups {
+                                generic_group(g, z, &w_in[..n_w], next);
+                            }
+                        }
+                    }
+                };
             }
+            by_inputs!(0 1 2 3 4 5 6 7 8);
         }
         for (v, &i) in probe_vals.iter_mut().zip(probe_coords) {
             let (r, row) = &me.rows[i];
             *v = dot_inline(row, &next[r.clone()]);
         }
     }
+}
+
+/// The groups of a component with NI input values known at compile time
+/// (gathered once into registers): kernels whose column counts are
+/// compile-time constants (the loops unrolled, no loop counters or bounds
+/// checks per column) for Tri groups and dense blocks of up to 16
+/// coordinates; [`group`] (the same operations in the same order, with
+/// run-time column counts) for any other shape.
+#[inline(always)]
+fn comp_fixed<const NI: usize>(c: &Comp, z: &[f64], inputs: &[f64], next: &mut [f64]) {
+    let gather: &[usize; NI] = c.gather[..NI].try_into().expect("NI inputs");
+    let w: [f64; NI] = std::array::from_fn(|k| inputs[gather[k]]);
+    for g in &c.groups {
+        match g.kind {
+            Kind::Tri => match g.chunks {
+                1 => tri_fixed::<1, NI>(g, z, next, &w),
+                2 => tri_fixed::<2, NI>(g, z, next, &w),
+                3 => tri_fixed::<3, NI>(g, z, next, &w),
+                4 => tri_fixed::<4, NI>(g, z, next, &w),
+                5 => tri_fixed::<5, NI>(g, z, next, &w),
+                6 => tri_fixed::<6, NI>(g, z, next, &w),
+                _ => generic_group(g, z, &w, next),
+            },
+            Kind::Dense { z_start, z_len } => {
+                let zb = &z[z_start..];
+                match (g.chunks, z_len) {
+                    (1, 1) => dense_fixed::<1, 1, NI>(g, zb, next, &w),
+                    (1, 2) => dense_fixed::<1, 2, NI>(g, zb, next, &w),
+                    (1, 3) => dense_fixed::<1, 3, NI>(g, zb, next, &w),
+                    (1, 4) => dense_fixed::<1, 4, NI>(g, zb, next, &w),
+                    (1, 5) => dense_fixed::<1, 5, NI>(g, zb, next, &w),
+                    (1, 6) => dense_fixed::<1, 6, NI>(g, zb, next, &w),
+                    (1, 7) => dense_fixed::<1, 7, NI>(g, zb, next, &w),
+                    (1, 8) => dense_fixed::<1, 8, NI>(g, zb, next, &w),
+                    (2, 9) => dense_fixed::<2, 9, NI>(g, zb, next, &w),
+                    (2, 10) => dense_fixed::<2, 10, NI>(g, zb, next, &w),
+                    (2, 11) => dense_fixed::<2, 11, NI>(g, zb, next, &w),
+                    (2, 12) => dense_fixed::<2, 12, NI>(g, zb, next, &w),
+                    (2, 13) => dense_fixed::<2, 13, NI>(g, zb, next, &w),
+                    (2, 14) => dense_fixed::<2, 14, NI>(g, zb, next, &w),
+                    (2, 15) => dense_fixed::<2, 15, NI>(g, zb, next, &w),
+                    (2, 16) => dense_fixed::<2, 16, NI>(g, zb, next, &w),
+                    _ => generic_group(g, z, &w, next),
+                }
+            }
+        }
+    }
+}
+
+/// [`group`] with the run-time number of chunks G.
+#[inline(always)]
+fn generic_group(g: &Group, z: &[f64], w: &[f64], next: &mut [f64]) {
+    match g.chunks {
+        1 => group::<1>(g, z, w, next),
+        2 => group::<2>(g, z, w, next),
+        3 => group::<3>(g, z, w, next),
+        4 => group::<4>(g, z, w, next),
+        5 => group::<5>(g, z, w, next),
+        _ => group::<MAX_GROUP>(g, z, w, next),
+    }
+}
+
+/// [`group`] for a Tri group of G chunks and NI input columns known at
+/// compile time.
+#[inline(always)]
+fn tri_fixed<const G: usize, const NI: usize>(g: &Group, z: &[f64], next: &mut [f64], w: &[f64; NI]) {
+    let span = G * LANES;
+    let s = g.slot;
+    let cols = g.data.as_chunks::<G>().0;
+    let (diag, rest) = cols.split_first_chunk::<3>().expect("three diagonals");
+    let inputs: &[[[f64; LANES]; G]; NI] = rest[..NI].try_into().expect("NI input columns");
+    let zc = chunks::<G>(&z[s..s + span]);
+    let zm = chunks::<G>(&z[s - 1..s - 1 + span]);
+    let zp = chunks::<G>(&z[s + 1..s + 1 + span]);
+    let mut acc = [[0.0f64; LANES]; G];
+    for ((a, d), z) in acc.iter_mut().zip(&diag[0]).zip(zc) {
+        for k in 0..LANES {
+            a[k] = d[k] * z[k];
+        }
+    }
+    multiply_add(&mut acc, &diag[1], zm);
+    multiply_add(&mut acc, &diag[2], zp);
+    for j in 0..NI {
+        accumulate(&mut acc, &inputs[j], w[j]);
+    }
+    store(&acc, &mut next[s..s + span]);
+}
+
+/// [`group`] for a dense block of B coordinates (G chunks) and NI input
+/// columns known at compile time; `zb` starts at the block's first slot.
+#[inline(always)]
+fn dense_fixed<const G: usize, const B: usize, const NI: usize>(
+    g: &Group,
+    zb: &[f64],
+    next: &mut [f64],
+    w: &[f64; NI],
+) {
+    let span = G * LANES;
+    let s = g.slot;
+    let zb: &[f64; B] = zb[..B].try_into().expect("B coordinates");
+    let cols = g.data.as_chunks::<G>().0;
+    let (phi, rest) = cols.split_first_chunk::<B>().expect("B columns of phi");
+    let inputs: &[[[f64; LANES]; G]; NI] = rest[..NI].try_into().expect("NI input columns");
+    let mut acc = [[0.0f64; LANES]; G];
+    for (a, c) in acc.iter_mut().zip(&phi[0]) {
+        for k in 0..LANES {
+            a[k] = c[k] * zb[0];
+        }
+    }
+    for j in 1..B {
+        accumulate(&mut acc, &phi[j], zb[j]);
+    }
+    for j in 0..NI {
+        accumulate(&mut acc, &inputs[j], w[j]);
+    }
+    store(&acc, &mut next[s..s + span]);
+}
+
+/// The G chunks of `acc` into `y` (8 G values).
+#[inline(always)]
+fn store<const G: usize>(acc: &[[f64; LANES]; G], y: &mut [f64]) {
+    let y: &mut [[f64; LANES]; G] = y.as_chunks_mut::<LANES>().0.try_into().expect("G chunks");
+    *y = *acc;
 }
 
 /// The rows of one group: three diagonals (Tri) or Φ_b z_b column by
@@ -602,7 +788,7 @@ fn chunks<const G: usize>(x: &[f64]) -> &[[f64; LANES]; G] {
 fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[[f64; LANES]; G], wj: f64) {
     for (a, c) in acc.iter_mut().zip(col) {
         for k in 0..LANES {
-            a[k] += c[k] * wj;
+            a[k] = c[k].mul_add(wj, a[k]);
         }
     }
 }
@@ -612,7 +798,7 @@ fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[[f64; LANES]; 
 fn multiply_add<const G: usize>(acc: &mut [[f64; LANES]; G], x: &[[f64; LANES]; G], z: &[[f64; LANES]; G]) {
     for ((a, x), z) in acc.iter_mut().zip(x).zip(z) {
         for k in 0..LANES {
-            a[k] += x[k] * z[k];
+            a[k] = x[k].mul_add(z[k], a[k]);
         }
     }
 }
@@ -629,8 +815,9 @@ mod tests {
     /// compared as T z⁺: out of contact
     /// (the contact columns left out) and in contact, every probe against
     /// `coordinate`, and pack/unpack. They differ by the order of the sums
-    /// and the rounding of T z only (measured 1.0e-14 of the largest
-    /// coordinate; asserted 1e-13); a wrong slot, column or diagonal gives
+    /// and the rounding of T z only (measured 4.3e-16 of the largest
+    /// coordinate with the fused multiply–adds, 1.0e-14 before; asserted
+    /// 1e-13); a wrong slot, column or diagonal gives
     /// O(1) errors.
     #[test]
     fn padded_step_equals_the_whole_matrix_step() {
@@ -696,5 +883,41 @@ mod tests {
                 assert_eq!(v.to_bits(), got[i].to_bits(), "probe {i}");
             }
         }
+    }
+
+    /// The fixed-size kernels (the paper layout: Tri groups of 4 chunks,
+    /// dense blocks of 3, 5 and 10, 4 to 6 inputs) against the run-time
+    /// kernel `group`, bit for bit, over 2,000 sub-steps of a run-up state
+    /// with the contact columns left out and taken in (a wrong column, slot
+    /// or order of the sums changes the bits).
+    #[test]
+    fn run_time_and_fixed_kernels_agree_bit_for_bit() {
+        let rotor = crate::Rotor::new(crate::presets::paper()).unwrap();
+        let layout = rotor.input_layout();
+        let unb: Vec<usize> = layout.unbalance.iter().flat_map(|r| r.clone()).collect();
+        let con: Vec<usize> = layout.contacts.iter().flat_map(|r| r.clone()).collect();
+        let (a, b) = (rotor.state_matrix(), rotor.input_matrix());
+        let m = ModalLinear::new(a, b, 1e-5, &unb, &con).unwrap();
+        let mut run = crate::TruthIntegrator::new(&rotor, Default::default()).unwrap();
+        run.advance_to(0.2);
+        let mut q = m.to_internal(&run.state());
+        let mut q_ref = q.clone();
+        let (mut s, mut s_ref) = (m.scratch(), m.scratch());
+        let n_in = b.ncols() + 3 * unb.len();
+        let mut vals = [0.0; 2];
+        for k in 0..2000 {
+            let t = k as f64 * 1e-3;
+            let mut inputs: Vec<f64> = (0..n_in).map(|j| ((j as f64 + 1.0) * 0.7 + t).sin() * 1e2).collect();
+            inputs[layout.gravity.unwrap()] = 1.0;
+            if k % 3 != 0 {
+                inputs[con[0]] = 0.0;
+                inputs[con[1]] = 0.0;
+            }
+            m.step(&mut q, &mut s, &inputs, &[0, 1], &mut vals);
+            m.step_generic(&mut q_ref, &mut s_ref, &inputs);
+            let bits = |v: &DVector<f64>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&q), bits(&q_ref), "sub-step {k}");
+        }
+        assert!(q.amax() > 0.0);
     }
 }

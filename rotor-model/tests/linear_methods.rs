@@ -62,10 +62,12 @@ fn with(method: LinearMethod) -> TruthSettings {
 
 /// The modal (block-diagonal) step against the blocked one on the paper
 /// run-up, before the first contact (0.1 and 0.5 s) and just after it
-/// (0.67 s). Measured: 3.1e-11, 4.8e-11 and 9.1e-11 of the largest
-/// displacement. Tolerance 1e-9, not 1e-12: both methods carry a relative
+/// (0.67 s). Measured: 2.2e-11, 4.1e-11 and 8.6e-11 of the largest
+/// displacement with Modal's fused multiply–add kernels (2.9e-11, 4.2e-11
+/// and 9.2e-11 with the separate multiply and add before, 2026-12-19).
+/// Tolerance 1e-9, not 1e-12: both methods carry a relative
 /// error of about 2e-11 in their discretisations (the drift from the static
-/// sag below: 1.9e-11 and 2.2e-11, cond(T) = 61 for Modal, the balanced
+/// sag below: 1.9e-11 and 2.2e-11, cond(T) = 137 for Modal, the balanced
 /// 36×36 exponential for Blocked), and these add up over 50,000 sub-steps.
 #[test]
 fn modal_agrees_with_blocked_before_contact() {
@@ -97,7 +99,8 @@ fn modal_agrees_with_blocked_before_contact() {
 
 /// Which of Modal and Blocked is closer to the exact answer: a rotor under
 /// gravity only, started at its static sag (K d = f_g), stays there.
-/// Measured over 0.1 s: Blocked 1.9e-11, Modal 2.2e-11.
+/// Measured over 0.1 s: Blocked 1.9e-11, Modal 2.2e-11 (2.5e-11 before the
+/// fused multiply–add kernels).
 #[test]
 fn static_sag_is_a_fixed_point() {
     let mut cfg = presets::paper();
@@ -155,8 +158,9 @@ fn rub_stats(rotor: &Rotor, method: LinearMethod) -> RubStats {
 
 /// Over the rub the statistics of the two methods must agree. Measured
 /// (μ = 0.2): the same first contact (0.66325 s) and contact fraction
-/// (0.3559), whirl rate 219.683745769 vs 219.683745754 rad/s, mean force
-/// 50789.7334385 vs 50789.7334370 N: the synchronous partial rub of this
+/// (0.3559), whirl rate 219.683745769 vs 219.683745755 rad/s, mean force
+/// 50789.7334385 vs 50789.7334369 N (Modal with fused multiply–adds; before,
+/// 219.683745754 and 50789.7334370): the synchronous partial rub of this
 /// reading is a stable orbit, so the 1e-11 differences do not grow. The
 /// tolerances (whirl rate 1e-5, contact fraction 0.005, mean force 1e-3,
 /// relative) leave room for a rub that does amplify them
