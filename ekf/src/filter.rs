@@ -522,9 +522,10 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         let f = jacobian_of(&self.jacobian_structure, &self.jac_values);
         let Some(reopened) = accepted else {
             // gated: the prediction is the estimate
-            self.backend
-                .fused_covariance(&self.p, f, &self.q, h, None, &mut self.p_next);
-            if first_non_finite_mat(&self.p_next).is_some() {
+            if !self
+                .backend
+                .fused_covariance(&self.p, f, &self.q, h, None, &mut self.p_next)
+            {
                 self.restore_gate_state(saved);
                 return None;
             }
@@ -547,9 +548,10 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             u: &self.u,
             s: &self.s,
         };
-        self.backend
-            .fused_covariance(&self.p, f, &self.q, h, Some(terms), &mut self.p_next);
-        if first_non_finite_mat(&self.p_next).is_some() {
+        if !self
+            .backend
+            .fused_covariance(&self.p, f, &self.q, h, Some(terms), &mut self.p_next)
+        {
             self.restore_gate_state(saved);
             return None;
         }

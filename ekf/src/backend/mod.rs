@@ -165,8 +165,13 @@ pub trait Backend: std::fmt::Debug {
     /// update of `P⁻` with the given terms (`u = P⁻ Hᵀ` from the first
     /// half). Same output contract as the other operations.
     ///
-    /// The default forms `P⁻` with [`Backend::predict_covariance`] and
-    /// updates a copy of it with [`Backend::joseph_update`].
+    /// Returns whether every entry of `out` is finite (the filter keeps the
+    /// old `P` and takes the separate path otherwise), so that a back end
+    /// can check the values as it writes them instead of in a second pass
+    /// over `out`; the answer must be exactly that of such a pass.
+    ///
+    /// The default forms `P⁻` with [`Backend::predict_covariance`], updates
+    /// a copy of it with [`Backend::joseph_update`] and then checks `out`.
     fn fused_covariance(
         &mut self,
         p: &DMatrix<f64>,
@@ -175,12 +180,13 @@ pub trait Backend: std::fmt::Debug {
         h: Observation<'_>,
         update: Option<UpdateTerms<'_>>,
         out: &mut DMatrix<f64>,
-    ) {
+    ) -> bool {
         self.predict_covariance(p, f, q, out);
         if let Some(t) = update {
             let prior = out.clone();
             self.joseph_update(&prior, h, t.gain, t.r, t.u, t.s, out);
         }
+        crate::linalg::simd::all_finite(out.as_slice())
     }
 }
 

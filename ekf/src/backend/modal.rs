@@ -366,24 +366,24 @@ impl pulp::WithSimd for LowerSweep<'_> {
         for j in 0..n {
             let mut i = j;
             while n - i >= 16 {
-                sweep_rows::<16>(&inputs, j, i, out);
+                _ = sweep_rows::<16>(&inputs, j, i, out);
                 i += 16;
             }
             if n - i >= 8 {
-                sweep_rows::<8>(&inputs, j, i, out);
+                _ = sweep_rows::<8>(&inputs, j, i, out);
                 i += 8;
             }
             if n - i >= 4 {
-                sweep_rows::<4>(&inputs, j, i, out);
+                _ = sweep_rows::<4>(&inputs, j, i, out);
                 i += 4;
             }
             if i < n {
                 if n - j >= 4 {
                     // the last rows as a chunk of 4 ending at n - 1
-                    sweep_rows::<4>(&inputs, j, n - 4, out);
+                    _ = sweep_rows::<4>(&inputs, j, n - 4, out);
                 } else {
                     for i in i..n {
-                        sweep_rows::<1>(&inputs, j, i, out);
+                        _ = sweep_rows::<1>(&inputs, j, i, out);
                     }
                 }
             }
@@ -393,16 +393,19 @@ impl pulp::WithSimd for LowerSweep<'_> {
 
 /// `out ←` the sweep of [`LowerSweep`]: by [`TileSweep`] where AVX2 and
 /// FMA are available, otherwise column by column (the same values).
-fn lower_sweep(inputs: SweepInputs<'_>, out: &mut [f64]) {
+/// Returns whether every entry of `out` is finite: [`TileSweep`] checks
+/// the values it stores as it stores them (`Σ (x - x)` in registers, one
+/// test at the end); the column sweep is followed by a pass over `out`.
+fn lower_sweep(inputs: SweepInputs<'_>, out: &mut [f64]) -> bool {
     #[cfg(target_arch = "x86_64")]
     if let Some(simd) = pulp::x86::V3::try_new() {
-        simd.vectorize(
+        return simd.vectorize(
             #[inline(always)]
             || TileSweep { simd, inputs, out }.run(),
         );
-        return;
     }
-    pulp::Arch::new().dispatch(LowerSweep { inputs, out });
+    pulp::Arch::new().dispatch(LowerSweep { inputs, out: &mut *out });
+    crate::linalg::simd::all_finite(out)
 }
 
 /// `out ← P G` for the `n × c` panels `G` (`P G` and `P R` of the fused
@@ -433,9 +436,11 @@ fn panel_product(p: &[f64], g: &[f64], out: &mut [f64], n: usize, c: usize) {
 }
 
 /// Rows `i0 .. i0 + R` of column `j` of [`LowerSweep`], and their mirror
-/// in row `j`.
+/// in row `j`; returns `Σ (x - x)` over the values stored (0 if all are
+/// finite, NaN otherwise).
 #[inline(always)]
-fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, out: &mut [f64]) {
+#[allow(clippy::eq_op)]
+fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, out: &mut [f64]) -> f64 {
     #[inline(always)]
     fn arr<const R: usize>(v: &[f64], at: usize) -> &[f64; R] {
         v[at..at + R].try_into().expect("R rows")
@@ -462,9 +467,12 @@ fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, out: &m
         }
     }
     out[j * n + i0..j * n + i0 + R].copy_from_slice(&acc);
+    let mut poison = 0.0;
     for (t, v) in acc.iter().enumerate() {
         out[(i0 + t) * n + j] = *v;
+        poison += v - v;
     }
+    poison
 }
 
 /// The sweep of [`LowerSweep`] in tiles of 4 columns (AVX2 and FMA, the
@@ -545,6 +553,14 @@ mod tile {
         v[at..at + 4].copy_from_slice(&a);
     }
 
+    /// Whether every lane of `poison` (a sum of `x - x`) is 0, i.e. every
+    /// value added to it was finite.
+    #[inline(always)]
+    pub(super) fn all_zero(poison: __m256d) -> bool {
+        let lanes: [f64; 4] = cast(poison);
+        lanes.iter().all(|&x| x == 0.0)
+    }
+
     /// `[x0 x1 x2 x3]ᵀ`: lane `t` of result `r` is lane `r` of `x_t`.
     #[inline(always)]
     fn transpose(simd: V3, x: [__m256d; 4]) -> [__m256d; 4] {
@@ -613,13 +629,15 @@ mod tile {
         i0: usize,
         cols: &mut [&mut [f64]; 4],
         right: &mut [f64],
+        poison: &mut __m256d,
     ) {
-        let (n, j0) = (g.n, g.j0);
+        let (n, j0, avx) = (g.n, g.j0, simd.avx);
         let acc = compute::<V>(simd, g, i0);
         for (col, x) in cols.iter_mut().zip(&acc) {
             let oc = &mut col[i0..i0 + 4 * V];
             for (v, x) in x.iter().enumerate() {
                 store(oc, 4 * v, *x);
+                *poison = avx._mm256_add_pd(*poison, avx._mm256_sub_pd(*x, *x));
             }
         }
         let mut rest = &mut right[(i0 - j0 - 4) * n..];
@@ -635,9 +653,10 @@ mod tile {
     }
 
     /// The diagonal tile `j0 .. j0 + 4`: lane `t < c` of column `c` is
-    /// the mirror (lane `t` of the transpose's row `c`).
+    /// the mirror (lane `t` of the transpose's row `c`). The values stored
+    /// are added to `poison` as `x - x`.
     #[inline(always)]
-    pub(super) fn diagonal(simd: V3, g: &Group<'_>, cols: &mut [&mut [f64]; 4]) {
+    pub(super) fn diagonal(simd: V3, g: &Group<'_>, cols: &mut [&mut [f64]; 4], poison: &mut __m256d) {
         let (j0, avx) = (g.j0, simd.avx);
         let acc = compute::<1>(simd, g, j0);
         let x = [acc[0][0], acc[1][0], acc[2][0], acc[3][0]];
@@ -650,6 +669,7 @@ mod tile {
         ];
         for (col, x) in cols.iter_mut().zip(blended) {
             store(&mut col[j0..j0 + 4], 0, x);
+            *poison = avx._mm256_add_pd(*poison, avx._mm256_sub_pd(x, x));
         }
     }
 
@@ -716,10 +736,13 @@ mod tile {
 #[cfg(target_arch = "x86_64")]
 impl TileSweep<'_> {
     /// Runs the sweep; call inside `simd.vectorize` (the target features).
+    /// Returns whether every value stored (every entry of `out`) is finite.
     #[inline(always)]
-    fn run(self) {
+    fn run(self) -> bool {
         let Self { simd, inputs, out } = self;
         let n = inputs.n;
+        let mut poison = simd.avx._mm256_setzero_pd();
+        let mut scalar_poison = 0.0;
         let ld = n + 2;
         let grouped = n / 4 * 4;
         for j0 in (0..grouped).step_by(4) {
@@ -736,23 +759,23 @@ impl TileSweep<'_> {
             };
             let (left, right) = out.split_at_mut((j0 + 4) * n);
             let mut cols = tile::four_mut(left, j0 * n, n);
-            tile::diagonal(simd, &g, &mut cols);
+            tile::diagonal(simd, &g, &mut cols, &mut poison);
             let mut i = j0 + 4;
             while i + 8 <= n {
-                tile::below::<2>(simd, &g, i, &mut cols, right);
+                tile::below::<2>(simd, &g, i, &mut cols, right, &mut poison);
                 i += 8;
             }
             if i + 4 <= n {
-                tile::below::<1>(simd, &g, i, &mut cols, right);
+                tile::below::<1>(simd, &g, i, &mut cols, right, &mut poison);
                 i += 4;
             }
             if i < n {
                 if n - 4 >= j0 + 4 {
-                    tile::below::<1>(simd, &g, n - 4, &mut cols, right);
+                    tile::below::<1>(simd, &g, n - 4, &mut cols, right, &mut poison);
                 } else {
                     for j in j0..j0 + 4 {
                         for i in i..n {
-                            sweep_rows::<1>(&inputs, j, i, out);
+                            scalar_poison += sweep_rows::<1>(&inputs, j, i, out);
                         }
                     }
                 }
@@ -760,9 +783,10 @@ impl TileSweep<'_> {
         }
         for j in grouped..n {
             for i in j..n {
-                sweep_rows::<1>(&inputs, j, i, out);
+                scalar_poison += sweep_rows::<1>(&inputs, j, i, out);
             }
         }
+        scalar_poison == 0.0 && tile::all_zero(poison)
     }
 }
 
@@ -1013,7 +1037,7 @@ impl ModalBackend {
     /// of size ≤ 2, one faer product per larger block), the rows of the
     /// larger blocks replaced by `Λ_I W[I, :]` (one faer product each), then
     /// one sweep over the lower half that writes both halves
-    /// ([`LowerSweep`]).
+    /// ([`LowerSweep`]). Returns whether every entry of `out` is finite.
     fn sweep(
         &mut self,
         p: &DMatrix<f64>,
@@ -1021,7 +1045,7 @@ impl ModalBackend {
         q: &DMatrix<f64>,
         k: usize,
         out: &mut DMatrix<f64>,
-    ) {
+    ) -> bool {
         let n = p.nrows();
         assert_eq!(base.dim(), n, "base dimension");
         let ld = n + 2;
@@ -1086,7 +1110,7 @@ impl ModalBackend {
             b: &self.right.as_slice()[..n * k],
             n,
         };
-        lower_sweep(inputs, out.as_mut_slice());
+        lower_sweep(inputs, out.as_mut_slice())
     }
 
     /// `out ← Λ P Λᵀ + L Zᵀ + Z Lᵀ + Q`.
@@ -1100,7 +1124,8 @@ impl ModalBackend {
     ) {
         self.low_rank_terms(p, base, values, 0);
         let k = 2 * self.rank;
-        self.sweep(p, base, q, k, out);
+        // the filter checks P⁻ itself on this path (`Ekf::finish_predict`)
+        let _finite = self.sweep(p, base, q, k, out);
     }
 }
 
@@ -1214,7 +1239,8 @@ impl Backend for ModalBackend {
 
     /// One sweep: `lower(Λ P Λᵀ + Q + L Zᵀ + Z Lᵀ + K Vᵀ + V Kᵀ)` with
     /// `V = K S / 2 - U` (the structured back end's rank-`2m` Joseph form),
-    /// then one mirror; `P⁻` is never formed.
+    /// then one mirror; `P⁻` is never formed. The finiteness of `out` is
+    /// checked by the sweep on the values it stores.
     #[allow(clippy::too_many_arguments)]
     fn fused_covariance(
         &mut self,
@@ -1224,7 +1250,7 @@ impl Backend for ModalBackend {
         _h: Observation<'_>,
         update: Option<UpdateTerms<'_>>,
         out: &mut DMatrix<f64>,
-    ) {
+    ) -> bool {
         let Jacobian::BlockLowRank { base, .. } = f else {
             unreachable!("fused_covariance after prior_cross_covariance returned false")
         };
@@ -1249,7 +1275,7 @@ impl Backend for ModalBackend {
                 r2 + 2 * m
             }
         };
-        self.sweep(p, base, q, k, out);
+        self.sweep(p, base, q, k, out)
     }
 }
 
@@ -1392,6 +1418,80 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The finiteness the tiled sweep reports (from the values it stores)
+    /// against a pass over its output, with one NaN or infinity placed in
+    /// `W`, `Q`, `A` or `B` at every position in turn (some reach the
+    /// stored lower half, some only unread entries: both answers must
+    /// agree either way), for every remainder `n mod 4`.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn tile_sweep_reports_finiteness_exactly() {
+        let Some(simd) = pulp::x86::V3::try_new() else {
+            eprintln!("no AVX2/FMA: the tiled sweep is not used here");
+            return;
+        };
+        let (mut non_finite, mut finite) = (0usize, 0usize);
+        for n in [1usize, 3, 5, 6, 7, 9] {
+            let k = 2;
+            let ld = n + 2;
+            let diag: Vec<f64> = (0..n).map(|i| v(i, 0, 0.1)).collect();
+            let sub: Vec<f64> = (0..n).map(|i| if i % 3 == 1 { v(i, 1, 0.2) } else { 0.0 }).collect();
+            let sup: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { v(i, 2, 0.3) } else { 0.0 }).collect();
+            let w0: Vec<f64> = (0..ld * n)
+                .map(|x| {
+                    let (j, i) = (x / ld, x % ld);
+                    if i == 0 || i == ld - 1 { 0.0 } else { v(i, j, 0.4) }
+                })
+                .collect();
+            let q0: Vec<f64> = (0..n * n).map(|x| v(x % n, x / n, 0.5)).collect();
+            let a0: Vec<f64> = (0..n * k).map(|x| v(x % n, x / n, 0.6)).collect();
+            let b0: Vec<f64> = (0..n * k).map(|x| v(x % n, x / n, 0.7)).collect();
+            for (which, len) in [(0usize, ld * n), (1, n * n), (2, n * k), (3, n * k)] {
+                for at in 0..len {
+                    let bad = if at % 2 == 0 { f64::NAN } else { f64::INFINITY };
+                    let (mut w, mut q, mut a, mut b) = (w0.clone(), q0.clone(), a0.clone(), b0.clone());
+                    match which {
+                        0 if at % ld == 0 || at % ld == ld - 1 => continue, // pad rows stay 0
+                        0 => w[at] = bad,
+                        1 => q[at] = bad,
+                        2 => a[at] = bad,
+                        _ => b[at] = bad,
+                    }
+                    let inputs = SweepInputs {
+                        diag: &diag,
+                        sub: &sub,
+                        sup: &sup,
+                        w: &w,
+                        q: &q,
+                        a: &a,
+                        b: &b,
+                        n,
+                    };
+                    let mut out = vec![0.0; n * n];
+                    let reported = simd.vectorize(|| {
+                        TileSweep {
+                            simd,
+                            inputs,
+                            out: &mut out,
+                        }
+                        .run()
+                    });
+                    let scanned = out.iter().all(|x| x.is_finite());
+                    assert_eq!(reported, scanned, "n {n}, operand {which}, entry {at}");
+                    if scanned {
+                        finite += 1;
+                    } else {
+                        non_finite += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            non_finite > 100 && finite > 10,
+            "both cases exercised: {non_finite}, {finite}"
+        );
     }
 
     /// The panel product `P G` against faer's `matmul`, bit for bit, for
