@@ -63,6 +63,10 @@ impl MeasurementModel for SensorMeasurement {
             Some(m) => m.jacobian(x, h),
         }
     }
+    fn jacobian_is_constant(&self) -> bool {
+        // both a selection and the rows of S are constant
+        true
+    }
 }
 
 /// The estimate at one contact plane.

@@ -171,6 +171,9 @@ pub struct Ekf<P, M, B> {
     backend: B,
     jacobian_structure: JacobianStructure,
     measurement_structure: MeasurementStructure,
+    /// `H` is constant ([`MeasurementModel::jacobian_is_constant`]): a dense
+    /// one is filled once, in [`Ekf::new`].
+    h_constant: bool,
     q: DMatrix<f64>,
     r: DMatrix<f64>,
     x: DVector<f64>,
@@ -224,9 +227,18 @@ fn first_non_finite_vec(v: &DVector<f64>) -> Option<(usize, f64)> {
 /// `K ← U L⁻ᵀ L⁻¹` for `S = L Lᵀ`: row `i` of `K` is
 /// `cholesky_solve_in_place(L, U[i, :])`, with the same operations in the
 /// same order, computed one column of `K` at a time over all rows.
+///
+/// For the paper's `m = 4` all four columns of a block of rows are done in
+/// registers in one pass ([`crate::linalg::simd::gain_rows`], the same
+/// operations on every entry).
 fn gain_from_cholesky(u: &DMatrix<f64>, l: &DMatrix<f64>, k: &mut DMatrix<f64>) {
-    use crate::linalg::simd::{div, sub_scaled};
+    use crate::linalg::simd::{div, gain_rows, sub_scaled};
     let (n, m) = u.shape();
+    if m == 4 {
+        let l4: [[f64; 4]; 4] = std::array::from_fn(|c| std::array::from_fn(|j| l[(c, j)]));
+        gain_rows(u.as_slice(), &l4, k.as_mut_slice());
+        return;
+    }
     k.copy_from(u);
     let ks = k.as_mut_slice();
     // forward: y_c = (u_c - Σ_{j<c} L[c, j] y_j) / L[c, c]
@@ -357,6 +369,19 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         check_covariance("Q", &setup.q, n, Definiteness::Semi)?;
         check_covariance("R", &setup.r, m, Definiteness::Definite)?;
 
+        let h_constant = measurement.jacobian_is_constant();
+        let mut h_values = DMatrix::zeros(m, n);
+        if h_constant && measurement_structure == MeasurementStructure::Dense {
+            measurement.jacobian(&setup.x0, &mut h_values);
+            if h_values.shape() != (m, n) {
+                return Err(EkfError::DimensionMismatch {
+                    what: "measurement model Jacobian",
+                    expected: (m, n),
+                    got: h_values.shape(),
+                });
+            }
+        }
+
         backend.prepare(n, m);
         Ok(Self {
             process,
@@ -364,6 +389,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             backend,
             jacobian_structure,
             measurement_structure,
+            h_constant,
             q: symmetrised(&setup.q),
             r: symmetrised(&setup.r),
             x: setup.x0,
@@ -387,7 +413,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             x_post: DVector::zeros(n),
             p_next: DMatrix::zeros(n, n),
             jac_values: DMatrix::zeros(jac_shape.0, jac_shape.1),
-            h_values: DMatrix::zeros(m, n),
+            h_values,
             z_pred: DVector::zeros(m),
             u: DMatrix::zeros(n, m),
             chol: DMatrix::zeros(m, m),
@@ -423,7 +449,9 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         let n = self.x.len();
         self.process.propagate(self.step, &self.x, &mut self.x_next);
         check_vector_len("process model output x_next", &self.x_next, n)?;
-        self.jac_values.as_mut_slice().fill(0.0);
+        if !self.process.jacobian_writes_all() {
+            self.jac_values.as_mut_slice().fill(0.0);
+        }
         let jac_shape = self.jac_values.shape();
         self.process.jacobian(self.step, &self.x, &mut self.jac_values);
         if self.jac_values.shape() != jac_shape {
@@ -493,8 +521,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         let h = match &self.measurement_structure {
             MeasurementStructure::Selection(indices) => Observation::Selection(indices),
             MeasurementStructure::Dense => {
-                self.h_values.as_mut_slice().fill(0.0);
-                self.measurement.jacobian(&self.x_next, &mut self.h_values);
+                refresh_jacobian(&self.measurement, self.h_constant, &self.x_next, &mut self.h_values);
                 if self.h_values.shape() != (m, n) {
                     return None;
                 }
@@ -658,8 +685,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         let h = match &self.measurement_structure {
             MeasurementStructure::Selection(indices) => Observation::Selection(indices),
             MeasurementStructure::Dense => {
-                self.h_values.as_mut_slice().fill(0.0);
-                self.measurement.jacobian(&self.x, &mut self.h_values);
+                refresh_jacobian(&self.measurement, self.h_constant, &self.x, &mut self.h_values);
                 if self.h_values.shape() != (m, n) {
                     return Err(EkfError::DimensionMismatch {
                         what: "measurement model Jacobian",
@@ -916,6 +942,15 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
     }
 }
 
+/// `h ← H` at `x` for a dense measurement Jacobian (zeroed first), unless
+/// it is `constant` (filled once by [`Ekf::new`]).
+fn refresh_jacobian<M: MeasurementModel>(measurement: &M, constant: bool, x: &DVector<f64>, h: &mut DMatrix<f64>) {
+    if !constant {
+        h.as_mut_slice().fill(0.0);
+        measurement.jacobian(x, h);
+    }
+}
+
 /// The measurement Jacobian as the back end sees it (`h_values` filled for
 /// a dense one).
 fn observation_of<'a>(structure: &'a MeasurementStructure, h_values: &'a DMatrix<f64>) -> Observation<'a> {
@@ -952,25 +987,37 @@ fn innovation_covariance(h: Observation<'_>, u: &DMatrix<f64>, r: &DMatrix<f64>,
             s.copy_from(r);
             let (hs, us) = (hm.as_slice(), u.as_slice());
             let n = hm.ncols();
+            if m == 4 {
+                // the sensor pairs of the paper (m = 4): the four columns
+                // of S side by side (one register each), one pass over H
+                // and U; each entry summed from 0 in ascending i, then
+                // added to R
+                let (u0, rest) = us.split_at(n);
+                let (u1, rest) = rest.split_at(n);
+                let (u2, u3) = rest.split_at(n);
+                let mut acc = [[0.0f64; 4]; 4];
+                for ((((hi, &a0), &a1), &a2), &a3) in hs.as_chunks::<4>().0.iter().zip(u0).zip(u1).zip(u2).zip(u3) {
+                    for t in 0..4 {
+                        acc[0][t] += hi[t] * a0;
+                        acc[1][t] += hi[t] * a1;
+                        acc[2][t] += hi[t] * a2;
+                        acc[3][t] += hi[t] * a3;
+                    }
+                }
+                for (sb, a) in s.as_mut_slice().chunks_exact_mut(4).zip(acc) {
+                    for (o, a) in sb.iter_mut().zip(a) {
+                        *o += a;
+                    }
+                }
+                symmetrise_in_place(s);
+                return;
+            }
             for b in 0..m {
                 let sb = &mut s.as_mut_slice()[b * m..(b + 1) * m];
                 let ub = &us[b * n..(b + 1) * n];
-                if m == 4 {
-                    // the sensor pairs of the paper (m = 4): one register
-                    let mut acc = [0.0f64; 4];
-                    for (hi, &u) in hs.as_chunks::<4>().0.iter().zip(ub) {
-                        for t in 0..4 {
-                            acc[t] += hi[t] * u;
-                        }
-                    }
-                    for (o, a) in sb.iter_mut().zip(acc) {
-                        *o += a;
-                    }
-                } else {
-                    for (hi, &u) in hs.chunks_exact(m).zip(ub) {
-                        for (o, h) in sb.iter_mut().zip(hi) {
-                            *o += h * u;
-                        }
+                for (hi, &u) in hs.chunks_exact(m).zip(ub) {
+                    for (o, h) in sb.iter_mut().zip(hi) {
+                        *o += h * u;
                     }
                 }
             }

@@ -249,6 +249,85 @@ pub(crate) mod simd {
         }
     }
 
+    /// `K ← U L⁻ᵀ L⁻¹` for the `M × M` Cholesky factor `l` (`l[c][j] =
+    /// L[c, j]`, lower) and `u`, `k` column-major `n × M`: row `i` of `K` is
+    /// row `i` of `U` through the forward substitution
+    /// `y_c = (u_c - Σ_{j<c} L[c, j] y_j) / L[c, c]` and then the backward one
+    /// `x_c = (y_c - Σ_{j>c} L[j, c] x_j) / L[c, c]`, each sum subtracted
+    /// term by term in ascending `j` (the operations of
+    /// `validate::cholesky_solve_in_place` on that row). The rows are
+    /// independent, so they are done [`GAIN_ROWS`] at a time with all `M`
+    /// columns in registers: one pass over `U` and `K` instead of one per
+    /// term, with the same operations on every entry (the same to the bit
+    /// as column by column).
+    pub(crate) fn gain_rows<const M: usize>(u: &[f64], l: &[[f64; M]; M], k: &mut [f64]) {
+        pulp::Arch::new().dispatch(GainRows { u, l, k })
+    }
+
+    /// Rows of [`gain_rows`] per block.
+    const GAIN_ROWS: usize = 8;
+
+    struct GainRows<'a, const M: usize> {
+        u: &'a [f64],
+        l: &'a [[f64; M]; M],
+        k: &'a mut [f64],
+    }
+
+    impl<const M: usize> pulp::WithSimd for GainRows<'_, M> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let Self { u, l, k } = self;
+            let n = u.len() / M;
+            debug_assert_eq!(k.len(), n * M);
+            let mut i0 = 0;
+            while i0 + GAIN_ROWS <= n {
+                gain_block::<M, GAIN_ROWS>(u, l, k, n, i0);
+                i0 += GAIN_ROWS;
+            }
+            while i0 < n {
+                gain_block::<M, 1>(u, l, k, n, i0);
+                i0 += 1;
+            }
+        }
+    }
+
+    /// Rows `i0 .. i0 + R` of [`gain_rows`].
+    #[inline(always)]
+    fn gain_block<const M: usize, const R: usize>(u: &[f64], l: &[[f64; M]; M], k: &mut [f64], n: usize, i0: usize) {
+        let mut v = [[0.0f64; R]; M];
+        for (c, vc) in v.iter_mut().enumerate() {
+            vc.copy_from_slice(&u[c * n + i0..c * n + i0 + R]);
+        }
+        for c in 0..M {
+            for j in 0..c {
+                let (a, vj) = (l[c][j], v[j]);
+                for (y, x) in v[c].iter_mut().zip(vj) {
+                    *y -= a * x;
+                }
+            }
+            let d = l[c][c];
+            for y in v[c].iter_mut() {
+                *y /= d;
+            }
+        }
+        for c in (0..M).rev() {
+            for j in c + 1..M {
+                let (a, vj) = (l[j][c], v[j]);
+                for (y, x) in v[c].iter_mut().zip(vj) {
+                    *y -= a * x;
+                }
+            }
+            let d = l[c][c];
+            for y in v[c].iter_mut() {
+                *y /= d;
+            }
+        }
+        for (c, vc) in v.iter().enumerate() {
+            k[c * n + i0..c * n + i0 + R].copy_from_slice(vc);
+        }
+    }
+
     /// Copies the strict lower triangle of the column-major `n × n` `a` onto
     /// its upper triangle (a transpose, no arithmetic), in 8 × 8 tiles read
     /// and written along columns through a local buffer.
@@ -367,6 +446,29 @@ mod tests {
                         if i >= j { a[(i, j)] } else { a[(j, i)] },
                         "n {n} ({i}, {j})"
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn gain_rows_are_the_row_by_row_cholesky_solves_to_the_bit() {
+        // S = A Aᵀ + I (4 × 4, positive definite), U with n rows on both
+        // sides of the 8-row blocks
+        let a = sample(4, 4, 0.7);
+        let s = &a * a.transpose() + DMatrix::identity(4, 4);
+        let mut l = DMatrix::zeros(4, 4);
+        crate::validate::cholesky(&s, &mut l).expect("positive definite");
+        let l4: [[f64; 4]; 4] = std::array::from_fn(|c| std::array::from_fn(|j| l[(c, j)]));
+        for n in [1usize, 7, 8, 9, 17, 74] {
+            let u = sample(n, 4, 0.2) * 1e3;
+            let mut k = DMatrix::from_element(n, 4, f64::NAN);
+            super::simd::gain_rows(u.as_slice(), &l4, k.as_mut_slice());
+            for i in 0..n {
+                let mut row: Vec<f64> = u.row(i).iter().copied().collect();
+                crate::validate::cholesky_solve_in_place(&l, &mut row);
+                for (c, want) in row.iter().enumerate() {
+                    assert_eq!(k[(i, c)].to_bits(), want.to_bits(), "n {n} ({i}, {c})");
                 }
             }
         }

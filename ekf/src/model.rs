@@ -84,12 +84,20 @@ pub trait ProcessModel {
 
     /// The Jacobian of `f_k` at `x` (eq. 38), called after
     /// [`ProcessModel::propagate`] with the same `step` and `x`. `values` is
-    /// zeroed before the call and is `n × n` for
+    /// zeroed before the call (unless [`ProcessModel::jacobian_writes_all`])
+    /// and is `n × n` for
     /// [`JacobianStructure::Dense`], or `n × r` (the non-zero columns of
     /// `ΔF_k`) for [`JacobianStructure::BasePlusColumns`] and
     /// [`JacobianStructure::SparseImplicit`], or `n × 2r` (`[L | R]`) for
     /// [`JacobianStructure::BlockLowRank`].
     fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>);
+
+    /// Whether [`ProcessModel::jacobian`] writes every entry of `values`
+    /// itself (zeros included), so that the filter need not zero them
+    /// before the call (default: `false`).
+    fn jacobian_writes_all(&self) -> bool {
+        false
+    }
 }
 
 /// A measurement model `z_k = h(x_k) + r_k`, with `r_k ~ N(0, R)` (eq. 31).
@@ -107,8 +115,16 @@ pub trait MeasurementModel {
     fn predict(&self, x: &DVector<f64>, z: &mut DVector<f64>);
 
     /// `H = ∂h/∂x` at `x` (`m × n`, zeroed before the call). Called only for
-    /// [`MeasurementStructure::Dense`].
+    /// [`MeasurementStructure::Dense`]: every update, or only once, by
+    /// [`crate::Ekf::new`], if [`MeasurementModel::jacobian_is_constant`].
     fn jacobian(&self, x: &DVector<f64>, h: &mut DMatrix<f64>);
+
+    /// Whether `H` is the same at every `x` (a linear model `h(x) = H x`):
+    /// the filter then fills it once, when it is built, instead of zeroing
+    /// and refilling it at every update (default: `false`).
+    fn jacobian_is_constant(&self) -> bool {
+        false
+    }
 }
 
 /// Measurement of selected state entries, `z = (x[i₀], x[i₁], …)`: the
@@ -196,10 +212,27 @@ impl MeasurementModel for LinearMeasurement {
         MeasurementStructure::Dense
     }
     fn predict(&self, x: &DVector<f64>, z: &mut DVector<f64>) {
+        if self.h.nrows() == 4 && z.len() == 4 && x.len() == self.h.ncols() && !x.is_empty() {
+            // the sensor pairs of the paper (m = 4): the four rows side by
+            // side (one register), summed as nalgebra's gemv(1, H, x, 0)
+            // sums them: H[:, 0] x₀, then + H[:, j] x_j in column order
+            let cols = self.h.as_slice().as_chunks::<4>().0;
+            let mut acc: [f64; 4] = std::array::from_fn(|t| cols[0][t] * x[0]);
+            for (col, &xj) in cols[1..].iter().zip(&x.as_slice()[1..]) {
+                for t in 0..4 {
+                    acc[t] += col[t] * xj;
+                }
+            }
+            z.as_mut_slice().copy_from_slice(&acc);
+            return;
+        }
         z.gemv(1.0, &self.h, x, 0.0);
     }
     fn jacobian(&self, _x: &DVector<f64>, h: &mut DMatrix<f64>) {
         h.copy_from(&self.h);
+    }
+    fn jacobian_is_constant(&self) -> bool {
+        true
     }
 }
 
@@ -215,6 +248,9 @@ impl<T: ProcessModel + ?Sized> ProcessModel for Box<T> {
     }
     fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
         (**self).jacobian(step, x, values);
+    }
+    fn jacobian_writes_all(&self) -> bool {
+        (**self).jacobian_writes_all()
     }
 }
 
@@ -233,5 +269,30 @@ impl<T: MeasurementModel + ?Sized> MeasurementModel for Box<T> {
     }
     fn jacobian(&self, x: &DVector<f64>, h: &mut DMatrix<f64>) {
         (**self).jacobian(x, h);
+    }
+    fn jacobian_is_constant(&self) -> bool {
+        (**self).jacobian_is_constant()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linear_predict_of_four_rows_is_nalgebras_gemv_to_the_bit() {
+        for n in [1usize, 3, 74] {
+            let h = DMatrix::from_fn(4, n, |i, j| ((i * 5 + j * 3) as f64 * 0.41).sin() * 1e-2);
+            let x = DVector::from_fn(n, |i, _| ((i * 7) as f64 * 0.29).cos() - 0.5);
+            let model = LinearMeasurement::new(h.clone());
+            let mut z = DVector::from_element(4, f64::NAN);
+            model.predict(&x, &mut z);
+            let mut want = DVector::zeros(4);
+            want.gemv(1.0, &h, &x, 0.0);
+            for t in 0..4 {
+                assert_eq!(z[t].to_bits(), want[t].to_bits(), "n {n} row {t}");
+            }
+        }
+        assert!(LinearMeasurement::from_selection(5, &[1, 3]).jacobian_is_constant());
     }
 }

@@ -836,10 +836,24 @@ impl RotorProcess {
     /// Unbalance Taylor coefficients over `[t, t + h]`: `u0` gets the value
     /// at `t`, `c_hi` the coefficients of `s, s²/2, s³/6` of the cubic
     /// Hermite interpolant (zero for ZOH).
-    fn set_unbalance(&mut self, t: f64) {
+    ///
+    /// `w0` is Ω(t). With ZOH only the value is needed: it is
+    /// [`Rotor::unbalance_force`] at (Ω(t), φ(t)), the same operations as
+    /// the value of [`Rotor::unbalance_hermite`], without the end point.
+    fn set_unbalance(&mut self, t: f64, w0: f64) {
         let h = self.h;
         let cfg = self.rotor.config();
-        let (w0, dw0, ph0) = (self.speed.omega(t), self.speed.omega_dot(t), self.speed.phi(t));
+        if self.hold == InputHold::Zoh {
+            let ph0 = self.speed.phi(t);
+            for i in 0..cfg.unbalance.len() {
+                let f = self.rotor.unbalance_force(i, w0, ph0);
+                for (comp, v) in f.into_iter().enumerate() {
+                    self.u0[self.unbalance_cols[2 * i + comp]] = v;
+                }
+            }
+            return;
+        }
+        let (dw0, ph0) = (self.speed.omega_dot(t), self.speed.phi(t));
         let (w1, dw1, ph1) = (
             self.speed.omega(t + h),
             self.speed.omega_dot(t + h),
@@ -880,7 +894,7 @@ impl RotorProcess {
         for j in 0..self.substeps {
             let t = t0 + j as f64 * self.h;
             let omega = self.speed.omega(t);
-            self.set_unbalance(t);
+            self.set_unbalance(t, omega);
             for p in 0..np {
                 self.motions[p] = match &modal {
                     Some(m) => m.node_motion(p, self.eta.as_slice()),
@@ -1054,8 +1068,12 @@ impl RotorProcess {
             }
         }
         let k = m.q_basis.ncols();
+        // every entry of `values` is written (`jacobian_writes_all`): the
+        // terms left unused are zeroed here
         if n_sub > 1 && c * w2 > k {
-            values.as_mut_slice()[..n * k].copy_from_slice(m.q_basis.as_slice());
+            let vs = values.as_mut_slice();
+            vs[..n * k].copy_from_slice(m.q_basis.as_slice());
+            vs[n * k..].fill(0.0);
             // R = Σ_a ρ_a B_{N-1-j_a}ᵀ as one product [ρ_0 … ρ_{c-1}] [B…ᵀ; …]
             for a in 0..c {
                 let b = &m.b_coef[n_sub - 1 - self.contact_list[a]];
@@ -1074,6 +1092,9 @@ impl RotorProcess {
                 faer::Par::Seq,
             );
         } else {
+            let vs = values.as_mut_slice();
+            vs[c * w2 * n..rank * n].fill(0.0);
+            vs[(rank + c * w2) * n..].fill(0.0);
             for a in 0..c {
                 let j = self.contact_list[a];
                 values.as_mut_slice()[a * w2 * n..(a + 1) * w2 * n].copy_from_slice(m.w[n_sub - 1 - j].as_slice());
@@ -1254,7 +1275,7 @@ impl ProcessModel for RotorProcess {
     }
 
     fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
-        let cached = self.cache_step == Some(step) && self.cache_x == *x;
+        let cached = self.cache_step == Some(step) && self.cache_x.as_slice() == x.as_slice();
         if !cached {
             let saved = self.contact_substeps;
             self.run(step, x);
@@ -1267,10 +1288,19 @@ impl ProcessModel for RotorProcess {
         if self.substeps == 1 {
             if self.contact_at[0] {
                 values.copy_from(&self.d_pool[0]);
+            } else {
+                values.fill(0.0);
             }
             return;
         }
         self.low_rank_product(values);
+    }
+
+    /// Every path above writes all of `values` (the modal one zeroes its
+    /// unused terms, the physical single step copies `D_0` or zeroes,
+    /// the low-rank product starts from `Φ^N`).
+    fn jacobian_writes_all(&self) -> bool {
+        true
     }
 }
 
