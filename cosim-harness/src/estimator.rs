@@ -296,8 +296,8 @@ impl Estimator for EkfEstimator {
 
     fn estimate(&self) -> Estimate {
         let c = match &self.inner {
-            Inner::Ekf(e) => e.contact_estimates()[0],
-            Inner::Modal(e) => e.contact_estimates()[0],
+            Inner::Ekf(e) => e.contact_estimate(0),
+            Inner::Modal(e) => e.contact_estimate(0),
             Inner::Mhe(e) => e.contact_estimates()[0],
         };
         Estimate {

@@ -275,31 +275,40 @@ impl<B: Backend> ContactForceEstimator<B> {
             .covariance_transform(self.filter.covariance(), true)
     }
 
+    /// The estimate at contact plane `plane` (an index into
+    /// [`RotorProcess::planes`]) from the current `ζ̂`, as in
+    /// [`Self::contact_estimates`] (the same bits) without building the
+    /// list: for a caller that reads it after every step. In modal
+    /// coordinates the node motion is four dot products with the plane's
+    /// rows of `T`, stored contiguously when the estimator is built.
+    ///
+    /// # Panics
+    /// If `plane` is not below the number of contact planes.
+    pub fn contact_estimate(&self, plane: usize) -> ContactEstimate {
+        let process = self.filter.process();
+        let x = self.filter.state();
+        let omega = process.omega(self.time());
+        let cp = &process.planes()[plane];
+        let i = process.parameter_index(plane);
+        let (k_s, mu) = (x[i], x[i + 1]);
+        let f = contact_force(cp, process.plane_motion(x, plane), omega, k_s, mu);
+        ContactEstimate {
+            node: cp.node,
+            radial: f.radial,
+            in_contact: f.in_contact,
+            k_s,
+            mu,
+            fy: f.fy,
+            fx: f.fx,
+        }
+    }
+
     /// Estimates at every contact plane from the current `ζ̂` (eqs. 34, 35
     /// and 42): the force is eq. (7) at the estimated displacement, velocity,
     /// `k̂_s`, `μ̂` and the known Ω.
     pub fn contact_estimates(&self) -> Vec<ContactEstimate> {
-        let process = self.filter.process();
-        let x = self.filter.state();
-        let omega = process.omega(self.time());
-        process
-            .planes()
-            .iter()
-            .enumerate()
-            .map(|(p, plane)| {
-                let i = process.parameter_index(p);
-                let (k_s, mu) = (x[i], x[i + 1]);
-                let f = contact_force(plane, process.node_motion(x, plane.node), omega, k_s, mu);
-                ContactEstimate {
-                    node: plane.node,
-                    radial: f.radial,
-                    in_contact: f.in_contact,
-                    k_s,
-                    mu,
-                    fy: f.fy,
-                    fx: f.fx,
-                }
-            })
+        (0..self.filter.process().planes().len())
+            .map(|p| self.contact_estimate(p))
             .collect()
     }
 }

@@ -992,18 +992,7 @@ fn innovation_covariance(h: Observation<'_>, u: &DMatrix<f64>, r: &DMatrix<f64>,
                 // of S side by side (one register each), one pass over H
                 // and U; each entry summed from 0 in ascending i, then
                 // added to R
-                let (u0, rest) = us.split_at(n);
-                let (u1, rest) = rest.split_at(n);
-                let (u2, u3) = rest.split_at(n);
-                let mut acc = [[0.0f64; 4]; 4];
-                for ((((hi, &a0), &a1), &a2), &a3) in hs.as_chunks::<4>().0.iter().zip(u0).zip(u1).zip(u2).zip(u3) {
-                    for t in 0..4 {
-                        acc[0][t] += hi[t] * a0;
-                        acc[1][t] += hi[t] * a1;
-                        acc[2][t] += hi[t] * a2;
-                        acc[3][t] += hi[t] * a3;
-                    }
-                }
+                let acc = crate::linalg::simd::four_by_four(hs, us);
                 for (sb, a) in s.as_mut_slice().chunks_exact_mut(4).zip(acc) {
                     for (o, a) in sb.iter_mut().zip(a) {
                         *o += a;

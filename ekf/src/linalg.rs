@@ -249,6 +249,68 @@ pub(crate) mod simd {
         }
     }
 
+    /// `acc[b][t] = Σ_i h[t, i] u[i, b]` for a column-major `4 × n` `h` and
+    /// `n × 4` `u`: the four columns side by side (one register each), one
+    /// pass over both, each entry summed from 0 in ascending `i`.
+    pub(crate) fn four_by_four(h: &[f64], u: &[f64]) -> [[f64; 4]; 4] {
+        pulp::Arch::new().dispatch(FourByFour { h, u })
+    }
+
+    struct FourByFour<'a> {
+        h: &'a [f64],
+        u: &'a [f64],
+    }
+
+    impl pulp::WithSimd for FourByFour<'_> {
+        type Output = [[f64; 4]; 4];
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> [[f64; 4]; 4] {
+            let Self { h, u } = self;
+            let n = h.len() / 4;
+            let (u0, rest) = u.split_at(n);
+            let (u1, rest) = rest.split_at(n);
+            let (u2, u3) = rest.split_at(n);
+            let mut acc = [[0.0f64; 4]; 4];
+            for ((((hi, &a0), &a1), &a2), &a3) in h.as_chunks::<4>().0.iter().zip(u0).zip(u1).zip(u2).zip(u3) {
+                for t in 0..4 {
+                    acc[0][t] += hi[t] * a0;
+                    acc[1][t] += hi[t] * a1;
+                    acc[2][t] += hi[t] * a2;
+                    acc[3][t] += hi[t] * a3;
+                }
+            }
+            acc
+        }
+    }
+
+    /// `h x` for a column-major `4 × n` `h` (`n >= 1`), summed as nalgebra's
+    /// `gemv(1, h, x, 0)`: `h[:, 0] x₀`, then `+ h[:, j] x_j` in column
+    /// order; the four rows side by side (one register).
+    pub(crate) fn four_rows_times(h: &[f64], x: &[f64]) -> [f64; 4] {
+        pulp::Arch::new().dispatch(FourRowsTimes { h, x })
+    }
+
+    struct FourRowsTimes<'a> {
+        h: &'a [f64],
+        x: &'a [f64],
+    }
+
+    impl pulp::WithSimd for FourRowsTimes<'_> {
+        type Output = [f64; 4];
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f64; 4] {
+            let Self { h, x } = self;
+            let cols = h.as_chunks::<4>().0;
+            let mut acc: [f64; 4] = std::array::from_fn(|t| cols[0][t] * x[0]);
+            for (col, &xj) in cols[1..].iter().zip(&x[1..]) {
+                for t in 0..4 {
+                    acc[t] += col[t] * xj;
+                }
+            }
+            acc
+        }
+    }
+
     /// `K ← U L⁻ᵀ L⁻¹` for the `M × M` Cholesky factor `l` (`l[c][j] =
     /// L[c, j]`, lower) and `u`, `k` column-major `n × M`: row `i` of `K` is
     /// row `i` of `U` through the forward substitution

@@ -216,13 +216,7 @@ impl MeasurementModel for LinearMeasurement {
             // the sensor pairs of the paper (m = 4): the four rows side by
             // side (one register), summed as nalgebra's gemv(1, H, x, 0)
             // sums them: H[:, 0] x₀, then + H[:, j] x_j in column order
-            let cols = self.h.as_slice().as_chunks::<4>().0;
-            let mut acc: [f64; 4] = std::array::from_fn(|t| cols[0][t] * x[0]);
-            for (col, &xj) in cols[1..].iter().zip(&x.as_slice()[1..]) {
-                for t in 0..4 {
-                    acc[t] += col[t] * xj;
-                }
-            }
+            let acc = crate::linalg::simd::four_rows_times(self.h.as_slice(), x.as_slice());
             z.as_mut_slice().copy_from_slice(&acc);
             return;
         }

@@ -833,6 +833,20 @@ impl RotorProcess {
         }
     }
 
+    /// Motion of contact plane `plane`'s node in the augmented state `x`:
+    /// [`Self::node_motion`] of that node, the same to the bit (each row of
+    /// `T` times `z` summed in index order from -0.0), with the plane's four
+    /// rows of `T` read contiguously for modal coordinates.
+    ///
+    /// # Panics
+    /// If `plane` is not below the number of contact planes.
+    pub fn plane_motion(&self, x: &DVector<f64>, plane: usize) -> NodeMotion {
+        match &self.modal {
+            Some(m) => m.node_motion(plane, &x.as_slice()[..self.n_eta]),
+            None => self.node_motion(x, self.planes[plane].node),
+        }
+    }
+
     /// Unbalance Taylor coefficients over `[t, t + h]`: `u0` gets the value
     /// at `t`, `c_hi` the coefficients of `s, s²/2, s³/6` of the cubic
     /// Hermite interpolant (zero for ZOH).
@@ -1275,7 +1289,15 @@ impl ProcessModel for RotorProcess {
     }
 
     fn jacobian(&mut self, step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
-        let cached = self.cache_step == Some(step) && self.cache_x.as_slice() == x.as_slice();
+        // the cache holds `run` of the same step and the same bits of `x`
+        // (OR of the XORs of the bits: one vectorised pass, no early exit)
+        let same_bits = x.len() == self.cache_x.len()
+            && x.as_slice()
+                .iter()
+                .zip(self.cache_x.as_slice())
+                .fold(0u64, |acc, (a, b)| acc | (a.to_bits() ^ b.to_bits()))
+                == 0;
+        let cached = self.cache_step == Some(step) && same_bits;
         if !cached {
             let saved = self.contact_substeps;
             self.run(step, x);
@@ -1580,6 +1602,26 @@ mod tests {
     }
 
     /// Without contact the product of the sub-step Jacobians is A_d.
+    #[test]
+    fn plane_motion_is_node_motion_to_the_bit() {
+        let rotor = paper_rotor();
+        let (_, x) = contact_state(&rotor);
+        for coordinates in [Coordinates::Physical, Coordinates::Modal] {
+            let s = EstimatorSettings {
+                coordinates,
+                ..settings(1, InputHold::Zoh)
+            };
+            let process = RotorProcess::new(&rotor, &s).unwrap();
+            let x = process.state_from_physical(&x);
+            let node = process.planes()[0].node;
+            let (a, b) = (process.plane_motion(&x, 0), process.node_motion(&x, node));
+            let bits = |m: NodeMotion| [m.y, m.x, m.vy, m.vx].map(f64::to_bits);
+            assert_eq!(bits(a), bits(b), "{coordinates:?}");
+            // the contact state: the node is beyond the clearance
+            assert!(a.y.hypot(a.x) > process.planes()[0].clearance, "{coordinates:?}");
+        }
+    }
+
     #[test]
     fn jacobian_without_contact_is_a_d() {
         let rotor = paper_rotor();

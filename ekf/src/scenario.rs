@@ -156,7 +156,7 @@ pub fn run_estimator<B: Backend>(
             let status = estimator.step(z)?;
             Ok(EstimateSample {
                 status,
-                contact: estimator.contact_estimates()[0],
+                contact: estimator.contact_estimate(0),
             })
         })
         .collect()
