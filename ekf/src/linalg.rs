@@ -249,6 +249,147 @@ pub(crate) mod simd {
         }
     }
 
+    /// `acc[b][t] = Σ_i h[t, i] u[i, b]` for a column-major `4 × n` `h` and
+    /// `n × 4` `u`: the four columns side by side (one register each), one
+    /// pass over both, each entry summed from 0 in ascending `i`.
+    pub(crate) fn four_by_four(h: &[f64], u: &[f64]) -> [[f64; 4]; 4] {
+        pulp::Arch::new().dispatch(FourByFour { h, u })
+    }
+
+    struct FourByFour<'a> {
+        h: &'a [f64],
+        u: &'a [f64],
+    }
+
+    impl pulp::WithSimd for FourByFour<'_> {
+        type Output = [[f64; 4]; 4];
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> [[f64; 4]; 4] {
+            let Self { h, u } = self;
+            let n = h.len() / 4;
+            let (u0, rest) = u.split_at(n);
+            let (u1, rest) = rest.split_at(n);
+            let (u2, u3) = rest.split_at(n);
+            let mut acc = [[0.0f64; 4]; 4];
+            for ((((hi, &a0), &a1), &a2), &a3) in h.as_chunks::<4>().0.iter().zip(u0).zip(u1).zip(u2).zip(u3) {
+                for t in 0..4 {
+                    acc[0][t] += hi[t] * a0;
+                    acc[1][t] += hi[t] * a1;
+                    acc[2][t] += hi[t] * a2;
+                    acc[3][t] += hi[t] * a3;
+                }
+            }
+            acc
+        }
+    }
+
+    /// `h x` for a column-major `4 × n` `h` (`n >= 1`), summed as nalgebra's
+    /// `gemv(1, h, x, 0)`: `h[:, 0] x₀`, then `+ h[:, j] x_j` in column
+    /// order; the four rows side by side (one register).
+    pub(crate) fn four_rows_times(h: &[f64], x: &[f64]) -> [f64; 4] {
+        pulp::Arch::new().dispatch(FourRowsTimes { h, x })
+    }
+
+    struct FourRowsTimes<'a> {
+        h: &'a [f64],
+        x: &'a [f64],
+    }
+
+    impl pulp::WithSimd for FourRowsTimes<'_> {
+        type Output = [f64; 4];
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f64; 4] {
+            let Self { h, x } = self;
+            let cols = h.as_chunks::<4>().0;
+            let mut acc: [f64; 4] = std::array::from_fn(|t| cols[0][t] * x[0]);
+            for (col, &xj) in cols[1..].iter().zip(&x[1..]) {
+                for t in 0..4 {
+                    acc[t] += col[t] * xj;
+                }
+            }
+            acc
+        }
+    }
+
+    /// `K ← U L⁻ᵀ L⁻¹` for the `M × M` Cholesky factor `l` (`l[c][j] =
+    /// L[c, j]`, lower) and `u`, `k` column-major `n × M`: row `i` of `K` is
+    /// row `i` of `U` through the forward substitution
+    /// `y_c = (u_c - Σ_{j<c} L[c, j] y_j) / L[c, c]` and then the backward one
+    /// `x_c = (y_c - Σ_{j>c} L[j, c] x_j) / L[c, c]`, each sum subtracted
+    /// term by term in ascending `j` (the operations of
+    /// `validate::cholesky_solve_in_place` on that row). The rows are
+    /// independent, so they are done [`GAIN_ROWS`] at a time with all `M`
+    /// columns in registers: one pass over `U` and `K` instead of one per
+    /// term, with the same operations on every entry (the same to the bit
+    /// as column by column).
+    pub(crate) fn gain_rows<const M: usize>(u: &[f64], l: &[[f64; M]; M], k: &mut [f64]) {
+        pulp::Arch::new().dispatch(GainRows { u, l, k })
+    }
+
+    /// Rows of [`gain_rows`] per block.
+    const GAIN_ROWS: usize = 8;
+
+    struct GainRows<'a, const M: usize> {
+        u: &'a [f64],
+        l: &'a [[f64; M]; M],
+        k: &'a mut [f64],
+    }
+
+    impl<const M: usize> pulp::WithSimd for GainRows<'_, M> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let Self { u, l, k } = self;
+            let n = u.len() / M;
+            debug_assert_eq!(k.len(), n * M);
+            let mut i0 = 0;
+            while i0 + GAIN_ROWS <= n {
+                gain_block::<M, GAIN_ROWS>(u, l, k, n, i0);
+                i0 += GAIN_ROWS;
+            }
+            while i0 < n {
+                gain_block::<M, 1>(u, l, k, n, i0);
+                i0 += 1;
+            }
+        }
+    }
+
+    /// Rows `i0 .. i0 + R` of [`gain_rows`].
+    #[inline(always)]
+    fn gain_block<const M: usize, const R: usize>(u: &[f64], l: &[[f64; M]; M], k: &mut [f64], n: usize, i0: usize) {
+        let mut v = [[0.0f64; R]; M];
+        for (c, vc) in v.iter_mut().enumerate() {
+            vc.copy_from_slice(&u[c * n + i0..c * n + i0 + R]);
+        }
+        for c in 0..M {
+            for j in 0..c {
+                let (a, vj) = (l[c][j], v[j]);
+                for (y, x) in v[c].iter_mut().zip(vj) {
+                    *y -= a * x;
+                }
+            }
+            let d = l[c][c];
+            for y in v[c].iter_mut() {
+                *y /= d;
+            }
+        }
+        for c in (0..M).rev() {
+            for j in c + 1..M {
+                let (a, vj) = (l[j][c], v[j]);
+                for (y, x) in v[c].iter_mut().zip(vj) {
+                    *y -= a * x;
+                }
+            }
+            let d = l[c][c];
+            for y in v[c].iter_mut() {
+                *y /= d;
+            }
+        }
+        for (c, vc) in v.iter().enumerate() {
+            k[c * n + i0..c * n + i0 + R].copy_from_slice(vc);
+        }
+    }
+
     /// Copies the strict lower triangle of the column-major `n × n` `a` onto
     /// its upper triangle (a transpose, no arithmetic), in 8 × 8 tiles read
     /// and written along columns through a local buffer.
@@ -367,6 +508,29 @@ mod tests {
                         if i >= j { a[(i, j)] } else { a[(j, i)] },
                         "n {n} ({i}, {j})"
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn gain_rows_are_the_row_by_row_cholesky_solves_to_the_bit() {
+        // S = A Aᵀ + I (4 × 4, positive definite), U with n rows on both
+        // sides of the 8-row blocks
+        let a = sample(4, 4, 0.7);
+        let s = &a * a.transpose() + DMatrix::identity(4, 4);
+        let mut l = DMatrix::zeros(4, 4);
+        crate::validate::cholesky(&s, &mut l).expect("positive definite");
+        let l4: [[f64; 4]; 4] = std::array::from_fn(|c| std::array::from_fn(|j| l[(c, j)]));
+        for n in [1usize, 7, 8, 9, 17, 74] {
+            let u = sample(n, 4, 0.2) * 1e3;
+            let mut k = DMatrix::from_element(n, 4, f64::NAN);
+            super::simd::gain_rows(u.as_slice(), &l4, k.as_mut_slice());
+            for i in 0..n {
+                let mut row: Vec<f64> = u.row(i).iter().copied().collect();
+                crate::validate::cholesky_solve_in_place(&l, &mut row);
+                for (c, want) in row.iter().enumerate() {
+                    assert_eq!(k[(i, c)].to_bits(), want.to_bits(), "n {n} ({i}, {c})");
                 }
             }
         }
