@@ -18,6 +18,13 @@
 //!   `ekf::ModalBackend`; the estimates agree with the physical ones to
 //!   1e-6, `tests/harness_modal.rs`).
 //!
+//! - `scenario_paper_forward_5s/fmu_paper_ekf_modal_serial`:
+//!   `fmu_paper_ekf_modal` with `RunOptions::serial` (the FMU stepped on
+//!   the bench thread between the EKF's steps, one core); the others are
+//!   pipelined (the default: the FMU steps on a second thread ahead of the
+//!   estimators and the CSV, the same results to the bit; `fmu_only` has
+//!   no estimator and always runs serially).
+//!
 //! Each iteration simulates 5 s, so "× real time" is 5 s / median. The FMU
 //! is packed once, outside the timing (rotorsim takes it from the pack
 //! cache at start-up, or packs it); the loading inside the timing goes
@@ -63,12 +70,13 @@ fn scenario(c: &mut Criterion) {
     g.warm_up_time(Duration::from_millis(100))
         .measurement_time(Duration::from_secs(5))
         .sample_size(10);
-    for (id, keep, modal) in [
-        ("fmu_only", &[][..], false),
-        ("fmu_paper_ekf", &["paper"][..], false),
-        ("fmu_both_estimators", &["paper", "stabilised"][..], false),
-        ("fmu_paper_ekf_modal", &["paper"][..], true),
-        ("fmu_both_estimators_modal", &["paper", "stabilised"][..], true),
+    for (id, keep, modal, serial) in [
+        ("fmu_only", &[][..], false, false),
+        ("fmu_paper_ekf", &["paper"][..], false, false),
+        ("fmu_both_estimators", &["paper", "stabilised"][..], false, false),
+        ("fmu_paper_ekf_modal", &["paper"][..], true, false),
+        ("fmu_paper_ekf_modal_serial", &["paper"][..], true, true),
+        ("fmu_both_estimators_modal", &["paper", "stabilised"][..], true, false),
     ] {
         let s = paper_forward(keep, modal);
         let dir = out.path().join(id);
@@ -81,6 +89,7 @@ fn scenario(c: &mut Criterion) {
                         &dir,
                         RunOptions {
                             no_plots: true,
+                            serial,
                             ..RunOptions::default()
                         },
                     )

@@ -22,6 +22,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{SyncSender, sync_channel};
 use std::time::Instant;
 
 use fmu_export::fmi2::model_description::BaseType;
@@ -33,9 +34,9 @@ use crate::analysis::{ForceErrorSummary, ForceErrors};
 use crate::estimator::{Estimate, Noise, StepOutcome};
 use crate::fmu::{CallFailure, Slave};
 use crate::output::OutputDir;
-use crate::plan::{Column, Plan, Slot};
+use crate::plan::{Column, Link, Plan, Reads, Slot};
 use crate::plots::{self, Traces};
-use crate::scenario::Algorithm;
+use crate::scenario::{Algorithm, Grid};
 
 /// How a run ended. Not an error: every outcome writes its results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -198,18 +199,104 @@ pub struct RunOptions<'a> {
     pub progress: Option<&'a mut dyn FnMut(u64, u64)>,
     /// Draw no plots even if the scenario asks for them.
     pub no_plots: bool,
+    /// Step the FMUs on the calling thread, between the estimators' steps
+    /// (default: false, pipelined: with at least one estimator block, a
+    /// second thread steps the FMUs up to [`PIPELINE_CHUNK_STEPS`] ×
+    /// [`PIPELINE_CHUNKS`] communication steps ahead of the estimators and
+    /// the recording; see [`Session::run`]). The results are the same bits
+    /// either way.
+    pub serial: bool,
 }
+
+/// Communication steps the FMU thread of a pipelined run hands over at a
+/// time: one hand-over (a wake-up of the recording thread) per 16 steps
+/// rather than per step.
+pub const PIPELINE_CHUNK_STEPS: usize = 16;
+/// Chunks of steps the FMU thread may be ahead of the recording thread.
+pub const PIPELINE_CHUNKS: usize = 8;
 
 /// A plan whose FMUs are instantiated and initialised at t0.
 pub struct Session {
     plan: Plan,
-    slaves: Vec<Slave>,
+    fmus: Fmus,
+    started: Instant,
+    clearance: Option<f64>,
+}
+
+/// What the master read from every instance after one step.
+#[derive(Debug, Clone)]
+struct Readings {
     /// Per instance: Real, Integer and Boolean read buffers.
     real: Vec<Vec<f64>>,
     integer: Vec<Vec<i32>>,
     boolean: Vec<Vec<bool>>,
-    started: Instant,
-    clearance: Option<f64>,
+}
+
+impl Readings {
+    fn value(&self, slot: Slot) -> f64 {
+        match slot.ty {
+            BaseType::Real => self.real[slot.inst][slot.index],
+            BaseType::Integer => f64::from(self.integer[slot.inst][slot.index]),
+            BaseType::Boolean => f64::from(u8::from(self.boolean[slot.inst][slot.index])),
+            BaseType::String => f64::NAN,
+        }
+    }
+
+    fn real(&self, slot: Slot) -> f64 {
+        self.real[slot.inst][slot.index]
+    }
+
+    /// Appends every value to `chunk` (one step of a pipelined run).
+    fn push_to(&self, chunk: &mut Chunk) {
+        for r in &self.real {
+            chunk.real.extend_from_slice(r);
+        }
+        for r in &self.integer {
+            chunk.integer.extend_from_slice(r);
+        }
+        for r in &self.boolean {
+            chunk.boolean.extend_from_slice(r);
+        }
+        chunk.steps += 1;
+    }
+
+    /// Takes the values of step `k` of `chunk`, as [`Readings::push_to`]
+    /// laid them out.
+    fn load_from(&mut self, chunk: &Chunk, k: usize) {
+        fn load<T: Copy>(to: &mut [Vec<T>], from: &[T], k: usize) {
+            let per_step: usize = to.iter().map(Vec::len).sum();
+            let mut at = k * per_step;
+            for r in to {
+                let n = r.len();
+                r.copy_from_slice(&from[at..at + n]);
+                at += n;
+            }
+        }
+        load(&mut self.real, &chunk.real, k);
+        load(&mut self.integer, &chunk.integer, k);
+        load(&mut self.boolean, &chunk.boolean, k);
+    }
+}
+
+/// Steps of a pipelined run on their way from the FMU thread to the
+/// recording thread, and the failure that ended them, if one did.
+#[derive(Debug, Default)]
+struct Chunk {
+    real: Vec<f64>,
+    integer: Vec<i32>,
+    boolean: Vec<bool>,
+    steps: usize,
+    failure: Option<CallFailure>,
+}
+
+/// The FMU side of a session: the instances, what the master reads from
+/// them, and how they are coupled.
+struct Fmus {
+    slaves: Vec<Slave>,
+    now: Readings,
+    reads: Vec<Reads>,
+    links: Vec<Link>,
+    algorithm: Algorithm,
 }
 
 impl Plan {
@@ -232,23 +319,31 @@ impl Plan {
             s.exit_initialization().map_err(CallFailure::into_error)?;
         }
         let n = self.instances.len();
-        let mut session = Session {
-            real: (0..n).map(|i| vec![0.0; self.instances[i].reads.real.len()]).collect(),
-            integer: (0..n).map(|i| vec![0; self.instances[i].reads.integer.len()]).collect(),
-            boolean: (0..n)
-                .map(|i| vec![false; self.instances[i].reads.boolean.len()])
-                .collect(),
-            plan: self,
+        let fmus = Fmus {
+            now: Readings {
+                real: (0..n).map(|i| vec![0.0; self.instances[i].reads.real.len()]).collect(),
+                integer: (0..n).map(|i| vec![0; self.instances[i].reads.integer.len()]).collect(),
+                boolean: (0..n)
+                    .map(|i| vec![false; self.instances[i].reads.boolean.len()])
+                    .collect(),
+            },
+            reads: self.instances.iter().map(|i| i.reads.clone()).collect(),
+            links: self.links.clone(),
+            algorithm: self.algorithm,
             slaves,
+        };
+        let mut session = Session {
+            plan: self,
+            fmus,
             started,
             clearance: None,
         };
         for i in 0..n {
-            session.read(i).map_err(CallFailure::into_error)?;
+            session.fmus.read(i).map_err(CallFailure::into_error)?;
         }
         if let Some(a) = &session.plan.analysis {
             let mut r0 = [0.0];
-            session.slaves[a.inst]
+            session.fmus.slaves[a.inst]
                 .get_real(&[a.r0_vr], &mut r0)
                 .map_err(CallFailure::into_error)?;
             session.clearance = Some(r0[0]);
@@ -268,40 +363,32 @@ struct EstimatorState {
     estimate: Estimate,
 }
 
-impl Session {
+impl Fmus {
     fn read(&mut self, i: usize) -> Result<(), CallFailure> {
-        let reads = &self.plan.instances[i].reads;
+        let reads = &self.reads[i];
         let s = &mut self.slaves[i];
         if !reads.real.is_empty() {
-            s.get_real(&reads.real, &mut self.real[i])?;
+            s.get_real(&reads.real, &mut self.now.real[i])?;
         }
         if !reads.integer.is_empty() {
-            s.get_integer(&reads.integer, &mut self.integer[i])?;
+            s.get_integer(&reads.integer, &mut self.now.integer[i])?;
         }
         if !reads.boolean.is_empty() {
-            s.get_boolean(&reads.boolean, &mut self.boolean[i])?;
+            s.get_boolean(&reads.boolean, &mut self.now.boolean[i])?;
         }
         Ok(())
     }
 
-    fn value(&self, slot: Slot) -> f64 {
-        match slot.ty {
-            BaseType::Real => self.real[slot.inst][slot.index],
-            BaseType::Integer => f64::from(self.integer[slot.inst][slot.index]),
-            BaseType::Boolean => f64::from(u8::from(self.boolean[slot.inst][slot.index])),
-            BaseType::String => f64::NAN,
-        }
-    }
-
     /// Sets the inputs of instance `to` from the current buffers.
     fn set_inputs(&mut self, to: usize) -> Result<(), CallFailure> {
-        for l in self.plan.links.iter().filter(|l| l.to_inst == to) {
+        for l in self.links.iter().filter(|l| l.to_inst == to) {
             let s = &mut self.slaves[to];
             let f = l.from;
+            let now = &self.now;
             match f.ty {
-                BaseType::Real => s.set_real(&[l.to_vr], &[self.real[f.inst][f.index]])?,
-                BaseType::Integer => s.set_integer(&[l.to_vr], &[self.integer[f.inst][f.index]])?,
-                BaseType::Boolean => s.set_boolean(&[l.to_vr], &[self.boolean[f.inst][f.index]])?,
+                BaseType::Real => s.set_real(&[l.to_vr], &[now.real[f.inst][f.index]])?,
+                BaseType::Integer => s.set_integer(&[l.to_vr], &[now.integer[f.inst][f.index]])?,
+                BaseType::Boolean => s.set_boolean(&[l.to_vr], &[now.boolean[f.inst][f.index]])?,
                 BaseType::String => unreachable!("rejected by the plan"),
             }
         }
@@ -311,7 +398,7 @@ impl Session {
     /// One communication step from `t` to `t + h`.
     fn step(&mut self, t: f64, h: f64) -> Result<(), CallFailure> {
         let n = self.slaves.len();
-        match self.plan.algorithm {
+        match self.algorithm {
             Algorithm::GaussSeidel => {
                 for i in 0..n {
                     self.set_inputs(i)?;
@@ -334,6 +421,39 @@ impl Session {
         Ok(())
     }
 
+    /// The FMU thread of a pipelined run: every step of `grid`, with the
+    /// same times as the serial loop of [`Session::run`], sent to `tx` in
+    /// chunks of [`PIPELINE_CHUNK_STEPS`]; a failed step ends the run, its
+    /// failure sent after the steps before it. Returns early when the
+    /// recording thread has stopped listening (interrupted, or an I/O
+    /// error).
+    fn produce(&mut self, grid: Grid, tx: SyncSender<Chunk>) {
+        let mut chunk = Chunk::default();
+        let mut t = grid.start;
+        for k in 1..=grid.steps {
+            let t_next = grid.time(k);
+            if let Err(f) = self.step(t, t_next - t) {
+                chunk.failure = Some(f);
+                let _ = tx.send(chunk);
+                return;
+            }
+            self.now.push_to(&mut chunk);
+            t = t_next;
+            if (chunk.steps == PIPELINE_CHUNK_STEPS || k == grid.steps) && tx.send(std::mem::take(&mut chunk)).is_err()
+            {
+                return;
+            }
+        }
+    }
+}
+
+/// Where the recording loop of [`Session::run`] gets each step's readings
+/// from: `fmu_step(t, h, readings)` steps every FMU from `t` by `h` (or
+/// takes that step from the FMU thread) and leaves what was read in
+/// `readings`.
+type StepSource<'a> = Box<dyn FnMut(f64, f64, &mut Readings) -> Result<(), CallFailure> + 'a>;
+
+impl Session {
     /// The CSV header of the run.
     pub fn header(&self) -> Vec<String> {
         let mut h = vec!["time".to_owned()];
@@ -378,90 +498,131 @@ impl Session {
         let mut done = 0u64;
         let mut t = grid.start;
         let mut memory_start = None;
-        loop {
-            if done == 1 {
-                memory_start = memory_now();
-            }
-            // Record t (after the step that led here).
-            row[0] = t;
-            for (c, (_, col)) in self.plan.columns.iter().enumerate() {
-                row[c + 1] = match *col {
-                    Column::Var(slot) => self.value(slot),
-                    Column::Estimate { est, which } => states[est].estimate.values()[which],
-                    Column::Measurement { est, channel } => states[est].z[channel],
-                };
-            }
-            csv.row(&row)?;
-            if let Some(a) = &self.plan.analysis {
-                let [phi_whirl, omega, y5, x5, d5, fc_y, fc_x] = a.reals.map(|s| self.value(s));
-                let contact = self.value(a.contact) != 0.0;
-                if t >= window_start - 1e-9 * grid.step {
-                    whirl
-                        .get_or_insert_with(|| WhirlWindow::new(t, omega))
-                        .push(t, phi_whirl, contact);
+        // The readings of the step that led to t: those of the
+        // initialisation first.
+        let mut readings = self.fmus.now.clone();
+        // Pipelined: the estimators only read the FMUs (nothing of theirs is
+        // fed back), so the FMU thread can step ahead while this one runs
+        // the estimators and records. Every step sees the same readings in
+        // the same order as in the serial loop, so the results are the same
+        // bits; only the wall time differs (the CPU time is the same, on two
+        // cores). An interrupted run leaves the FMUs up to
+        // PIPELINE_CHUNK_STEPS × (PIPELINE_CHUNKS + 1) steps past the last
+        // recorded one; nothing is read from them after that.
+        let pipelined = !options.serial && !self.plan.estimators.is_empty();
+        let fmus = &mut self.fmus;
+        std::thread::scope(|scope| -> Result<(), HarnessError> {
+            let mut fmu_step: StepSource = if pipelined {
+                let (tx, rx) = sync_channel::<Chunk>(PIPELINE_CHUNKS);
+                scope.spawn(move || fmus.produce(grid, tx));
+                let mut chunk = Chunk::default();
+                let mut next = 0;
+                Box::new(move |_, _, readings| {
+                    loop {
+                        if next < chunk.steps {
+                            readings.load_from(&chunk, next);
+                            next += 1;
+                            return Ok(());
+                        }
+                        if let Some(f) = chunk.failure.take() {
+                            return Err(f);
+                        }
+                        // The FMU thread sends every step, and the failure that
+                        // ends them, before it ends: a closed channel here is a
+                        // panic there, which the scope passes on.
+                        chunk = rx.recv().expect("the FMU thread ended before the run");
+                        next = 0;
+                    }
+                })
+            } else {
+                Box::new(move |t, h, readings| {
+                    fmus.step(t, h)?;
+                    readings.clone_from(&fmus.now);
+                    Ok(())
+                })
+            };
+            loop {
+                if done == 1 {
+                    memory_start = memory_now();
                 }
-                if contact && first_contact.is_none() {
-                    first_contact = Some(t);
-                }
-                max_d5 = Some(max_d5.map_or(d5, |m: f64| m.max(d5)));
-                let f = fc_y.hypot(fc_x);
-                max_force = Some(max_force.map_or(f, |m: f64| m.max(f)));
-                if done.is_multiple_of(stride) {
-                    traces.push(t, y5, x5, d5, fc_y, fc_x, states.iter().map(|s| s.estimate));
-                }
-            }
-            if let Some(p) = options.progress.as_mut() {
-                p(done, grid.steps);
-            }
-            if done == grid.steps {
-                break;
-            }
-            if options.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
-                outcome = Outcome::Interrupted { time_s: t };
-                break;
-            }
-            let t_next = grid.time(done + 1);
-            if let Err(f) = self.step(t, t_next - t) {
-                outcome = Outcome::Failed {
-                    instance: f.instance,
-                    function: f.function.to_owned(),
-                    time_s: t,
-                    status: f.status.name().to_owned(),
-                    message: f.messages,
-                };
-                break;
-            }
-            done += 1;
-            t = t_next;
-            for (e, st) in self.plan.estimators.iter_mut().zip(&mut states) {
-                for (z, slot) in st.z.iter_mut().zip(&e.measurements) {
-                    *z = match slot.ty {
-                        BaseType::Real => self.real[slot.inst][slot.index],
-                        _ => unreachable!("measurements are Real"),
+                // Record t (after the step that led here).
+                row[0] = t;
+                for (c, (_, col)) in self.plan.columns.iter().enumerate() {
+                    row[c + 1] = match *col {
+                        Column::Var(slot) => readings.value(slot),
+                        Column::Estimate { est, which } => states[est].estimate.values()[which],
+                        Column::Measurement { est, channel } => states[est].z[channel],
                     };
                 }
-                st.noise.apply(&mut st.z);
-                match e.estimator.step(t, &st.z)? {
-                    StepOutcome::Updated => {}
-                    StepOutcome::Skipped => st.skipped += 1,
-                    StepOutcome::Gated => st.gated += 1,
-                    StepOutcome::Diverged(why) => {
-                        if st.diverged_at.is_none() {
-                            st.diverged_at = Some(t);
-                            st.divergence = Some(why);
-                        }
+                csv.row(&row)?;
+                if let Some(a) = &self.plan.analysis {
+                    let [phi_whirl, omega, y5, x5, d5, fc_y, fc_x] = a.reals.map(|s| readings.value(s));
+                    let contact = readings.value(a.contact) != 0.0;
+                    if t >= window_start - 1e-9 * grid.step {
+                        whirl
+                            .get_or_insert_with(|| WhirlWindow::new(t, omega))
+                            .push(t, phi_whirl, contact);
+                    }
+                    if contact && first_contact.is_none() {
+                        first_contact = Some(t);
+                    }
+                    max_d5 = Some(max_d5.map_or(d5, |m: f64| m.max(d5)));
+                    let f = fc_y.hypot(fc_x);
+                    max_force = Some(max_force.map_or(f, |m: f64| m.max(f)));
+                    if done.is_multiple_of(stride) {
+                        traces.push(t, y5, x5, d5, fc_y, fc_x, states.iter().map(|s| s.estimate));
                     }
                 }
-                st.estimate = e.estimator.estimate();
-                let [ty, tx] = e.truth;
-                st.errors.push(
-                    self.real[ty.inst][ty.index],
-                    self.real[tx.inst][tx.index],
-                    st.estimate.fc_y,
-                    st.estimate.fc_x,
-                );
+                if let Some(p) = options.progress.as_mut() {
+                    p(done, grid.steps);
+                }
+                if done == grid.steps {
+                    break;
+                }
+                if options.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+                    outcome = Outcome::Interrupted { time_s: t };
+                    break;
+                }
+                let t_next = grid.time(done + 1);
+                if let Err(f) = fmu_step(t, t_next - t, &mut readings) {
+                    outcome = Outcome::Failed {
+                        instance: f.instance,
+                        function: f.function.to_owned(),
+                        time_s: t,
+                        status: f.status.name().to_owned(),
+                        message: f.messages,
+                    };
+                    break;
+                }
+                done += 1;
+                t = t_next;
+                for (e, st) in self.plan.estimators.iter_mut().zip(&mut states) {
+                    for (z, slot) in st.z.iter_mut().zip(&e.measurements) {
+                        *z = match slot.ty {
+                            BaseType::Real => readings.real(*slot),
+                            _ => unreachable!("measurements are Real"),
+                        };
+                    }
+                    st.noise.apply(&mut st.z);
+                    match e.estimator.step(t, &st.z)? {
+                        StepOutcome::Updated => {}
+                        StepOutcome::Skipped => st.skipped += 1,
+                        StepOutcome::Gated => st.gated += 1,
+                        StepOutcome::Diverged(why) => {
+                            if st.diverged_at.is_none() {
+                                st.diverged_at = Some(t);
+                                st.divergence = Some(why);
+                            }
+                        }
+                    }
+                    st.estimate = e.estimator.estimate();
+                    let [ty, tx] = e.truth;
+                    st.errors
+                        .push(readings.real(ty), readings.real(tx), st.estimate.fc_y, st.estimate.fc_x);
+                }
             }
-        }
+            Ok(())
+        })?;
         let wall_time_s = self.started.elapsed().as_secs_f64();
         let memory = match (memory_start.or_else(memory_now), memory_now()) {
             (Some((hwm0, rss0)), Some((hwm1, rss1))) => Some(MemoryFigures {
@@ -477,7 +638,7 @@ impl Session {
             Outcome::Failed { instance, .. } => Some(instance.clone()),
             _ => None,
         };
-        for s in &mut self.slaves {
+        for s in &mut self.fmus.slaves {
             if failed.as_deref() != Some(s.name()) {
                 let _ = s.terminate();
             }

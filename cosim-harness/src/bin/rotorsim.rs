@@ -60,6 +60,10 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Step the FMUs on the main thread between the estimators' steps (default: a second thread steps
+        /// them ahead of the estimators; the same results either way).
+        #[arg(long)]
+        serial: bool,
         /// Echo FMU log messages with at least this status to stderr (they are always captured for reports).
         #[arg(long, value_enum)]
         fmu_log: Option<LogLevel>,
@@ -139,6 +143,7 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
             python,
             no_plots,
             quiet,
+            serial,
             fmu_log,
         } => {
             if let Some(p) = python {
@@ -150,7 +155,7 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
                 LogLevel::Discard => Status::fmi2Discard,
                 LogLevel::Error => Status::fmi2Error,
             }));
-            run_scenario(&scenario, &out, rotor_fmu, no_plots, quiet)
+            run_scenario(&scenario, &out, rotor_fmu, no_plots, quiet, serial)
         }
         Command::Estimate {
             measurements,
@@ -199,6 +204,7 @@ fn run_scenario(
     rotor_fmu: Option<PathBuf>,
     no_plots: bool,
     quiet: bool,
+    serial: bool,
 ) -> anyhow::Result<i32> {
     // Everything that can fail on a bad scenario happens before the output
     // folder is touched.
@@ -258,6 +264,7 @@ fn run_scenario(
             stop: Some(Arc::clone(&stop)),
             progress: Some(&mut progress),
             no_plots,
+            serial,
         },
     )?;
     bar.finish_and_clear();

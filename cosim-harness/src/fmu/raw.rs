@@ -133,6 +133,16 @@ pub struct RawInstance {
     _env: Box<LogEnv>,
 }
 
+// SAFETY: FMI 2.0 asks of the functions of one instance only that they are
+// not called concurrently ("the FMU functions of one instance don't need to
+// be thread safe"); nothing ties an instance to the thread that
+// instantiated it. `&mut self` on every call keeps them sequential, the
+// callbacks (`rotorsim_fmi2_logger`, calloc, free) are thread-safe, and the
+// environment and callbacks boxes are only read. pythonfmu's binary takes
+// the GIL in each call (PyGILState_Ensure). This lets a pipelined run
+// (`master::Session::run`) step the FMUs on a second thread.
+unsafe impl Send for RawInstance {}
+
 impl Drop for RawInstance {
     fn drop(&mut self) {
         // SAFETY: `component` came from this binding's fmi2Instantiate and
