@@ -201,7 +201,7 @@ pub struct RunOptions<'a> {
     pub no_plots: bool,
     /// Step the FMUs on the calling thread, between the estimators' steps
     /// (default: false, pipelined: with at least one estimator block, a
-    /// second thread steps the FMUs up to [`PIPELINE_CHUNK_STEPS`] ×
+    /// second thread steps the FMUs up to about [`PIPELINE_CHUNK_STEPS`] ×
     /// [`PIPELINE_CHUNKS`] communication steps ahead of the estimators and
     /// the recording; see [`Session::run`]). The results are the same bits
     /// either way.
@@ -507,7 +507,7 @@ impl Session {
         // the same order as in the serial loop, so the results are the same
         // bits; only the wall time differs (the CPU time is the same, on two
         // cores). An interrupted run leaves the FMUs up to
-        // PIPELINE_CHUNK_STEPS × (PIPELINE_CHUNKS + 1) steps past the last
+        // PIPELINE_CHUNK_STEPS × (PIPELINE_CHUNKS + 2) steps past the last
         // recorded one; nothing is read from them after that.
         let pipelined = !options.serial && !self.plan.estimators.is_empty();
         let fmus = &mut self.fmus;
