@@ -227,9 +227,23 @@ impl Rotor {
     /// at speed Ω, acceleration Ω̇ and angle φ (eq. 3 differentiated:
     /// d/dt [a sin φ, a cos φ] with a = m_u γ Ω², ȧ = 2 m_u γ Ω Ω̇).
     pub fn unbalance_force_and_rate(&self, i: usize, omega: f64, omega_dot: f64, phi: f64) -> ([f64; 2], [f64; 2]) {
+        self.unbalance_force_and_rate_with(i, omega, omega_dot, phi, f64::sin_cos)
+    }
+
+    /// [`Rotor::unbalance_force_and_rate`] with a given sin/cos of the
+    /// angle φ + phase (the truth sub-step's table `speed::sin_cos`).
+    #[inline]
+    pub(crate) fn unbalance_force_and_rate_with(
+        &self,
+        i: usize,
+        omega: f64,
+        omega_dot: f64,
+        phi: f64,
+        sin_cos: impl Fn(f64) -> (f64, f64),
+    ) -> ([f64; 2], [f64; 2]) {
         let u = &self.config.unbalance[i];
         let me = u.mass * u.eccentricity;
-        let (s, c) = (phi + u.phase).sin_cos();
+        let (s, c) = sin_cos(phi + u.phase);
         let a = me * omega * omega;
         let da = 2.0 * me * omega * omega_dot;
         ([a * s, a * c], [da * s + a * omega * c, da * c - a * omega * s])

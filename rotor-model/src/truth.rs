@@ -21,15 +21,31 @@
 //! or before the target, with a tolerance of 10⁻⁶ h, so that a master's
 //! communication points such as 0.1000000000000003 s give exactly the
 //! trajectory of exact ones. Outputs are those of the last grid point.
+//!
+//! Inputs of the sub-step: the run-up's Ω, Ω̇ and φ come from
+//! `speed::RunUpGrid` (one expm1 and exp per 256 sub-steps) and sin/cos of
+//! the unbalance angle from the table `speed::sin_cos`, each within a few
+//! ulp of the exact `SpeedProfile` functions and libm (measured in
+//! `tests::grid_inputs_agree_with_the_exact_ones`); both are pure functions
+//! of k and φ, so snapshots and restores continue bit for bit.
+//!
+//! Whirl angle: φ* = atan2(y, x) + 2π n of the monitor node, with n the turns
+//! counted where the orbit crosses the negative x axis, under the rule of
+//! unwrapping by the increment of atan2 in (−π, π]. The sign of y decides
+//! most sub-steps without an atan2 (see [`whirl_turn`]); atan2 runs when the
+//! angle is read.
 
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
+
+use std::f64::consts::{PI, TAU};
 
 use crate::config::{SpeedProfile, positive};
 use crate::contact::{ContactForce, NodeMotion, contact_force};
 use crate::fe::{dof_x, dof_y};
 use crate::linear::{Linear, LinearMethod, LinearScratch};
 use crate::model::hermite_from_ends;
+use crate::speed::{RunUpGrid, sin_cos};
 use crate::{ModelError, Rotor};
 
 /// Initial state of a truth run.
@@ -113,7 +129,8 @@ pub struct TruthState {
     pub external: [f64; 2],
     /// (k_s, μ) of each contact plane.
     pub contact_params: Vec<[f64; 2]>,
-    /// Unwrapped orbit angle φ* of the monitor node (rad).
+    /// Unwrapped orbit angle φ* of the monitor node (rad), whirl_raw + 2π n
+    /// (n whole turns; see the module docs).
     pub whirl: f64,
     /// atan2(y, x) of the monitor node at the current grid point.
     pub whirl_raw: f64,
@@ -132,24 +149,27 @@ pub struct TruthIntegrator {
     rotor: Rotor,
     settings: TruthSettings,
     linear: Linear,
+    /// Everything that evolves except `coords` (held in `q`) and the whirl
+    /// angle (held as `whirl_turns`): [`TruthIntegrator::snapshot`] fills
+    /// those in.
     state: TruthState,
     q: DVector<f64>,
     scratch: LinearScratch,
     /// Physical indices of the probed coordinates (the displacements the
     /// step computes with the new state), each once.
     probe_coords: Vec<usize>,
-    /// Per contact plane [y, x], then the monitor node [y, x]: the slot in
-    /// `probe_coords` / `probe_vals`.
-    probes: Vec<usize>,
-    /// Per contact plane, the physical indices of the node's velocities
-    /// [ẏ, ẋ]: computed only when the contact law needs them (the node is
-    /// not clearly inside the clearance), with the same function as the
-    /// probes (`Linear::coordinate`), so the same bits.
-    velocity_coords: Vec<[usize; 2]>,
+    /// Per contact plane, where the sub-step reads and writes.
+    planes: Vec<PlaneSlots>,
+    /// The slots of the monitor node's [y, x] in `probe_coords` /
+    /// `probe_vals`.
+    monitor_probe: [usize; 2],
     /// Values of `probe_coords` at the current grid point.
     probe_vals: Vec<f64>,
     monitor: usize,
+    /// Input columns (F_uy, F_ux) of each unbalance, in order.
     unbalance_cols: Vec<usize>,
+    /// Input column of the external force's F_y (F_x follows), if any.
+    external_col: Option<usize>,
     /// The inputs of the sub-step: u₀ (`n_u0` values, the columns of the
     /// input matrix), then the Hermite coefficients c_hi.
     inputs: Vec<f64>,
@@ -158,6 +178,62 @@ pub struct TruthIntegrator {
     /// sub-step, reused as the start of the next (the same pure functions
     /// of the same arguments, so the same bits; see [`Carry`]).
     carry: Carry,
+    /// Ω, Ω̇, φ of a run-up profile on the grid (`None`: another profile,
+    /// or the exact reference of the tests).
+    grid: Option<RunUpGrid>,
+    /// sin/cos of the unbalance angle by libm instead of the table (the
+    /// exact reference of the tests).
+    exact_trig: bool,
+    /// Whole turns n of the whirl angle, φ* = atan2(y, x) + 2π n (an integer
+    /// held as f64, so that a non-finite restored angle stays non-finite).
+    whirl_turns: f64,
+}
+
+/// The change of the turn count n of the whirl angle over a sub-step from
+/// (y0, x0) to (y1, x1), whose y have different signs, under the rule of
+/// unwrapping by the increment d = atan2(y1, x1) − atan2(y0, x0): n − 1 if
+/// d > π, n + 1 if d < −π. atan2 has the sign of y (also for ±0), so a
+/// sub-step that keeps the sign of y has |d| ≤ π and keeps n; the caller
+/// checks that. With both points within 1e-8 rad of the positive x axis
+/// side (|y| < 1e8 x) |d| < π − 2e-8, with both on the negative side
+/// |d| > π + 2e-8, far outside atan2's rounding; any other sub-step (near
+/// the origin, a jump of over a quarter turn, non-finite values) computes d
+/// as before.
+fn whirl_turn(y0: f64, x0: f64, y1: f64, x1: f64) -> f64 {
+    const SLOPE: f64 = 1e8;
+    if x0 > 0.0 && x1 > 0.0 && y0.abs() < SLOPE * x0 && y1.abs() < SLOPE * x1 {
+        return 0.0;
+    }
+    if x0 < 0.0 && x1 < 0.0 && y0.abs() < -SLOPE * x0 && y1.abs() < -SLOPE * x1 {
+        return if y1.is_sign_negative() { 1.0 } else { -1.0 };
+    }
+    let d = y1.atan2(x1) - y0.atan2(x0);
+    if d > PI {
+        -1.0
+    } else if d < -PI {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+/// φ* = raw + 2π n; raw itself while n = 0 (also its sign for ±0).
+fn unwrapped(raw: f64, turns: f64) -> f64 {
+    if turns == 0.0 { raw } else { raw + TAU * turns }
+}
+
+/// Where the sub-step reads and writes for one contact plane.
+#[derive(Debug, Clone, Copy)]
+struct PlaneSlots {
+    /// The slots of the node's [y, x] in `probe_coords` / `probe_vals`.
+    probe: [usize; 2],
+    /// Physical indices of the node's velocities [ẏ, ẋ]: computed only when
+    /// the contact law needs them (the node is not clearly inside the
+    /// clearance), with the same function as the probes
+    /// (`Linear::coordinate`), so the same bits.
+    velocity: [usize; 2],
+    /// Input column of F_cy (F_cx follows).
+    input: usize,
 }
 
 /// True if the node at (y, x) is certainly inside the clearance circle,
@@ -228,7 +304,7 @@ impl TruthIntegrator {
         }
         probe_index.extend([dof_y(monitor), dof_x(monitor)]);
         let mut probe_coords: Vec<usize> = Vec::new();
-        let probes = probe_index
+        let probes: Vec<usize> = probe_index
             .iter()
             .map(|&i| match probe_coords.iter().position(|&c| c == i) {
                 Some(slot) => slot,
@@ -240,9 +316,16 @@ impl TruthIntegrator {
             .collect();
         let n_internal = linear.n_internal();
         let scratch = linear.scratch();
+        // every column is written by each sub-step, except the gravity
+        // switch, which is constant
+        let mut inputs = vec![0.0; layout.n_inputs + 3 * unbalance_cols.len()];
+        if let Some(g) = layout.gravity {
+            inputs[g] = 1.0;
+        }
+        let grid = RunUpGrid::new(&cfg.speed, settings.step);
         let mut me = Self {
             rotor: rotor.clone(),
-            inputs: vec![0.0; layout.n_inputs + 3 * unbalance_cols.len()],
+            inputs,
             n_u0: layout.n_inputs,
             unbalance_cols,
             settings,
@@ -263,14 +346,24 @@ impl TruthIntegrator {
             scratch,
             probe_vals: vec![0.0; probe_coords.len()],
             probe_coords,
-            probes,
-            velocity_coords: cfg
+            planes: cfg
                 .contacts
                 .iter()
-                .map(|c| [n + dof_y(c.node), n + dof_x(c.node)])
+                .zip(&layout.contacts)
+                .enumerate()
+                .map(|(i, (c, cols))| PlaneSlots {
+                    probe: [probes[2 * i], probes[2 * i + 1]],
+                    velocity: [n + dof_y(c.node), n + dof_x(c.node)],
+                    input: cols.start,
+                })
                 .collect(),
+            monitor_probe: [probes[2 * cfg.contacts.len()], probes[2 * cfg.contacts.len() + 1]],
+            external_col: layout.external.as_ref().map(|cols| cols.start),
             monitor,
             carry: Carry::none(cfg.unbalance.len()),
+            grid,
+            exact_trig: false,
+            whirl_turns: 0.0,
         };
         me.reset()?;
         Ok(me)
@@ -289,12 +382,12 @@ impl TruthIntegrator {
             }
             InitialCondition::State(v) => DVector::from_column_slice(v),
         };
-        let cfg = self.rotor.config();
         self.q = self.linear.to_internal(&eta);
         self.state.k = 0;
-        self.state.phi = cfg.speed.phi(0.0);
         self.state.omega_input = None;
+        self.state.phi = self.profile_at(0).2;
         self.state.external = [0.0; 2];
+        let cfg = self.rotor.config();
         self.state.contact_params = cfg.contacts.iter().map(|c| [c.stiffness_factor, c.friction]).collect();
         self.state.contact_steps = vec![0; cfg.contacts.len()];
         self.state.first_contact = None;
@@ -303,6 +396,7 @@ impl TruthIntegrator {
         let (y, x) = self.monitor_yx();
         self.state.whirl_raw = y.atan2(x);
         self.state.whirl = self.state.whirl_raw;
+        self.whirl_turns = 0.0;
         Ok(())
     }
 
@@ -357,7 +451,8 @@ impl TruthIntegrator {
     /// Unwrapped orbit angle φ* = atan2(y, x) of the contact node (or the
     /// unbalance node, or the middle node), rad.
     pub fn whirl_angle(&self) -> f64 {
-        self.state.whirl
+        let (y, x) = self.monitor_yx();
+        unwrapped(y.atan2(x), self.whirl_turns)
     }
 
     /// The node whose orbit angle is tracked.
@@ -395,7 +490,7 @@ impl TruthIntegrator {
         self.carry.k = u64::MAX;
         self.state.omega_input = omega;
         if omega.is_none() {
-            self.state.phi = self.profile().phi(self.profile_time(self.state.k));
+            self.state.phi = self.profile_at(self.state.k).2;
         }
     }
 
@@ -474,6 +569,9 @@ impl TruthIntegrator {
     /// A snapshot of everything that evolves.
     pub fn snapshot(&self) -> TruthState {
         let mut s = self.state.clone();
+        let (y, x) = self.monitor_yx();
+        s.whirl_raw = y.atan2(x);
+        s.whirl = unwrapped(s.whirl_raw, self.whirl_turns);
         s.coords = self.linear.pack(&self.q);
         if self.settings.linear == LinearMethod::Modal {
             s.coords.push(MODAL_TAG);
@@ -520,6 +618,8 @@ impl TruthIntegrator {
         self.linear.unpack(&s.coords[..n], &mut self.q);
         self.state = s.clone();
         self.state.coords.clear();
+        // whirl = whirl_raw + 2π n as the snapshot wrote it: n exactly
+        self.whirl_turns = ((s.whirl - s.whirl_raw) / TAU).round();
         self.carry.k = u64::MAX;
         self.refresh_probes();
         Ok(())
@@ -555,19 +655,31 @@ impl TruthIntegrator {
         &self.rotor.config().speed
     }
 
-    fn profile_time(&self, k: u64) -> f64 {
-        k as f64 * self.settings.step
+    /// (Ω, Ω̇, φ) of the speed profile at grid point k: the values the
+    /// sub-steps use.
+    fn profile_at(&self, k: u64) -> (f64, f64, f64) {
+        match &self.grid {
+            Some(g) => g.at_uncached(k),
+            None => self.profile().omega_rate_phi(k as f64 * self.settings.step),
+        }
     }
 
     fn omega_at(&self, k: u64) -> f64 {
         match self.state.omega_input {
             Some(w) => w,
-            None => self.profile().omega(self.profile_time(k)),
+            None => match &self.grid {
+                Some(g) => g.at_uncached(k).0,
+                None => self.profile().omega(k as f64 * self.settings.step),
+            },
         }
     }
 
-    fn probe(&self, p: usize) -> f64 {
-        self.probe_vals[self.probes[p]]
+    /// Switches the sub-step to the exact inputs (`SpeedProfile` functions
+    /// and libm's sin/cos), the reference of the tests.
+    #[cfg(test)]
+    fn use_exact_inputs(&mut self) {
+        self.grid = None;
+        self.exact_trig = true;
     }
 
     /// Recomputes the probed coordinates from the internal state.
@@ -578,95 +690,103 @@ impl TruthIntegrator {
     }
 
     fn monitor_yx(&self) -> (f64, f64) {
-        let p = 2 * self.rotor.config().contacts.len();
-        (self.probe(p), self.probe(p + 1))
+        let [iy, ix] = self.monitor_probe;
+        (self.probe_vals[iy], self.probe_vals[ix])
+    }
+
+    /// Ω, Ω̇, φ at the start and the end of the sub-step from grid point k.
+    #[inline]
+    fn speeds(&mut self, k: u64) -> ([f64; 3], [f64; 3]) {
+        let h = self.settings.step;
+        match self.state.omega_input {
+            Some(w) => ([w, 0.0, self.state.phi], [w, 0.0, self.state.phi + w * h]),
+            None => {
+                let (omega0, domega0) = if self.carry.k == k && self.carry.profile {
+                    (self.carry.omega, self.carry.omega_dot)
+                } else {
+                    let (w, dw, _) = self.profile_at(k);
+                    (w, dw)
+                };
+                let (omega1, domega1, phi1) = match &mut self.grid {
+                    Some(g) => g.at(k + 1),
+                    None => self.rotor.config().speed.omega_rate_phi((k + 1) as f64 * h),
+                };
+                ([omega0, domega0, self.state.phi], [omega1, domega1, phi1])
+            }
+        }
     }
 
     /// One sub-step from grid point k to k+1.
     fn substep(&mut self) {
         let h = self.settings.step;
         let k = self.state.k;
-        let layout = self.rotor.input_layout();
-        let carried = self.carry.k == k;
-        let (omega0, domega0, phi0, omega1, domega1, phi1) = match self.state.omega_input {
-            Some(w) => (w, 0.0, self.state.phi, w, 0.0, self.state.phi + w * h),
-            None => {
-                let p = &self.rotor.config().speed;
-                let (omega0, domega0) = if carried && self.carry.profile {
-                    (self.carry.omega, self.carry.omega_dot)
-                } else {
-                    let t0 = k as f64 * h;
-                    (p.omega(t0), p.omega_dot(t0))
-                };
-                let (omega1, domega1, phi1) = p.omega_rate_phi((k + 1) as f64 * h);
-                (omega0, domega0, self.state.phi, omega1, domega1, phi1)
-            }
-        };
-        let start_carried = carried
-            && self.carry.omega.to_bits() == omega0.to_bits()
-            && self.carry.omega_dot.to_bits() == domega0.to_bits()
-            && self.carry.phi.to_bits() == phi0.to_bits();
-        let n_u0 = self.n_u0;
-        self.inputs[..n_u0].iter_mut().for_each(|v| *v = 0.0);
+        let ([omega0, domega0, phi0], end_speed) = self.speeds(k);
+        let carry = &mut self.carry;
+        let start_carried = carry.k == k
+            && carry.omega.to_bits() == omega0.to_bits()
+            && carry.omega_dot.to_bits() == domega0.to_bits()
+            && carry.phi.to_bits() == phi0.to_bits();
+        let (u0, taylor) = self.inputs.split_at_mut(self.n_u0);
         // unbalance: cubic Hermite on [0, h] → Taylor coefficients c0..c3
-        let cfg = self.rotor.config();
         let m_u = self.unbalance_cols.len();
-        for i in 0..cfg.unbalance.len() {
+        let (t1, rest) = taylor.split_at_mut(m_u);
+        let (t2, t3) = rest.split_at_mut(m_u);
+        for (i, (end_carry, cols)) in carry
+            .unbalance
+            .iter_mut()
+            .zip(self.unbalance_cols.chunks_exact(2))
+            .enumerate()
+        {
             let start = if start_carried {
-                self.carry.unbalance[i]
+                *end_carry
             } else {
-                self.rotor.unbalance_force_and_rate(i, omega0, domega0, phi0)
+                unbalance(&self.rotor, self.exact_trig, i, [omega0, domega0, phi0])
             };
-            let end = self.rotor.unbalance_force_and_rate(i, omega1, domega1, phi1);
-            self.carry.unbalance[i] = end;
+            let end = unbalance(&self.rotor, self.exact_trig, i, end_speed);
+            *end_carry = end;
             let hu = hermite_from_ends(start, end, h);
             for comp in 0..2 {
                 let col = 2 * i + comp;
-                self.inputs[self.unbalance_cols[col]] = hu.value[comp];
-                for (j, c) in hu.taylor.iter().enumerate() {
-                    self.inputs[n_u0 + j * m_u + col] = c[comp];
-                }
+                u0[cols[comp]] = hu.value[comp];
+                t1[col] = hu.taylor[0][comp];
+                t2[col] = hu.taylor[1][comp];
+                t3[col] = hu.taylor[2][comp];
             }
         }
-        self.carry.k = k + 1;
-        self.carry.profile = self.state.omega_input.is_none();
-        self.carry.omega = omega1;
-        self.carry.omega_dot = domega1;
-        self.carry.phi = phi1;
-        if let Some(g) = layout.gravity {
-            self.inputs[g] = 1.0;
+        carry.k = k + 1;
+        carry.profile = self.state.omega_input.is_none();
+        [carry.omega, carry.omega_dot, carry.phi] = end_speed;
+        if let Some(c) = self.external_col {
+            u0[c..c + 2].copy_from_slice(&self.state.external);
         }
-        if let Some(cols) = &layout.external {
-            self.inputs[cols.start] = self.state.external[0];
-            self.inputs[cols.start + 1] = self.state.external[1];
-        }
-        let t_now = self.settings.start_time + k as f64 * h;
-        for (i, c) in cfg.contacts.iter().enumerate() {
-            let (y, x) = (self.probe(2 * i), self.probe(2 * i + 1));
-            let [ks, mu] = self.state.contact_params[i];
-            let f = if clearly_inside(y, x, c.clearance) {
+        let probe = &self.probe_vals;
+        for (i, (plane, slots)) in self.rotor.config().contacts.iter().zip(&self.planes).enumerate() {
+            let (y, x) = (probe[slots.probe[0]], probe[slots.probe[1]]);
+            let f = if clearly_inside(y, x, plane.clearance) {
                 // what `contact_force` returns for these fields without contact
                 ContactForce::default()
             } else {
-                let [iy, ix] = self.velocity_coords[i];
+                let [ks, mu] = self.state.contact_params[i];
+                let [iy, ix] = slots.velocity;
                 let m = NodeMotion {
                     y,
                     x,
                     vy: self.linear.coordinate(iy, &self.q),
                     vx: self.linear.coordinate(ix, &self.q),
                 };
-                contact_force(c, m, omega0, ks, mu)
-            };
-            if f.in_contact {
-                self.state.contact_steps[i] += 1;
-                if self.state.first_contact.is_none() {
-                    self.state.first_contact = Some(t_now);
+                let f = contact_force(plane, m, omega0, ks, mu);
+                if f.in_contact {
+                    self.state.contact_steps[i] += 1;
+                    if self.state.first_contact.is_none() {
+                        self.state.first_contact = Some(self.settings.start_time + k as f64 * h);
+                    }
                 }
-            }
-            let cols = &layout.contacts[i];
-            self.inputs[cols.start] = f.fy;
-            self.inputs[cols.start + 1] = f.fx;
+                f
+            };
+            u0[slots.input] = f.fy;
+            u0[slots.input + 1] = f.fx;
         }
+        let (y0, x0) = self.monitor_yx();
         self.linear.step(
             &mut self.q,
             &mut self.scratch,
@@ -676,24 +796,250 @@ impl TruthIntegrator {
             &mut self.probe_vals,
         );
         self.state.k = k + 1;
-        self.state.phi = phi1;
-        let (y, x) = self.monitor_yx();
-        let raw = y.atan2(x);
-        let mut d = raw - self.state.whirl_raw;
-        if d > std::f64::consts::PI {
-            d -= 2.0 * std::f64::consts::PI;
-        } else if d < -std::f64::consts::PI {
-            d += 2.0 * std::f64::consts::PI;
+        self.state.phi = end_speed[2];
+        let (y1, x1) = self.monitor_yx();
+        if (y0.to_bits() ^ y1.to_bits()) >> 63 != 0 {
+            self.whirl_turns += whirl_turn(y0, x0, y1, x1);
         }
-        self.state.whirl += d;
-        self.state.whirl_raw = raw;
+    }
+}
+
+/// (F_u, dF_u/dt) of unbalance `i` at (Ω, Ω̇, φ), with the table sin/cos or,
+/// for the exact reference, libm's.
+#[inline(always)]
+fn unbalance(rotor: &Rotor, exact_trig: bool, i: usize, [w, dw, phi]: [f64; 3]) -> ([f64; 2], [f64; 2]) {
+    if exact_trig {
+        rotor.unbalance_force_and_rate(i, w, dw, phi)
+    } else {
+        rotor.unbalance_force_and_rate_with(i, w, dw, phi, sin_cos)
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::clearly_inside;
+    use std::f64::consts::PI;
+
+    use super::{TruthIntegrator, TruthSettings, clearly_inside, whirl_turn};
     use crate::contact::{ContactForce, NodeMotion, contact_force};
+    use crate::{Rotor, presets};
+
+    /// The increment rule that the whirl angle had before the turn count:
+    /// d = atan2 difference, unwrapped into [−π, π].
+    fn reference_increment(raw: f64, prev: f64) -> f64 {
+        let mut d = raw - prev;
+        if d > PI {
+            d -= 2.0 * PI;
+        } else if d < -PI {
+            d += 2.0 * PI;
+        }
+        d
+    }
+
+    /// The turn count decides every sub-step like the atan2 rule: pairs of
+    /// points whose y differ in sign, on circles from 1e-300 to 1e3 around
+    /// the origin, at angles near 0, ±π/2 and ±π (and where |y| = 1e8 |x|,
+    /// the edge of the shortcut), with steps from 1e-12 rad to jumps across
+    /// the origin, signed zeros and non-finite values; and pairs with the
+    /// same sign of y never turn.
+    #[test]
+    fn whirl_turn_follows_the_atan2_rule() {
+        let mut pts: Vec<(f64, f64)> = Vec::new();
+        for r in [1e-300, 1e-20, 1e-3, 1.0, 1e3] {
+            for a0 in [
+                0.0,
+                PI / 2.0,
+                PI,
+                -PI / 2.0,
+                -PI,
+                1.0,
+                -2.5,
+                (1e-8f64).atan2(1.0),
+                PI / 2.0 - 1e-8,
+            ] {
+                for da in [
+                    0.0, 1e-12, -1e-12, 1e-9, -1e-9, 1e-8, -1e-8, 2e-3, -2e-3, 0.3, -0.3, 1.6, -1.6, 3.1, -3.1,
+                ] {
+                    let a = a0 + da;
+                    pts.push((r * a.sin(), r * a.cos()));
+                }
+            }
+        }
+        for v in [
+            0.0,
+            -0.0,
+            1e-320,
+            -1e-320,
+            1.0,
+            -1.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ] {
+            for w in [
+                0.0,
+                -0.0,
+                1e-320,
+                -1e-320,
+                1.0,
+                -1.0,
+                1e8,
+                -1e8,
+                1e8 + 2.0,
+                f64::INFINITY,
+                f64::NAN,
+            ] {
+                pts.push((v, w));
+                pts.push((w, v));
+            }
+        }
+        let (mut checked, mut turns) = (0usize, 0usize);
+        for &(y0, x0) in &pts {
+            for &(y1, x1) in &pts {
+                let d = reference_increment(y1.atan2(x1), y0.atan2(x0));
+                let raw_d = y1.atan2(x1) - y0.atan2(x0);
+                let want = if d.is_nan() {
+                    0.0
+                } else {
+                    ((d - raw_d) / (2.0 * PI)).round()
+                };
+                if (y0.to_bits() ^ y1.to_bits()) >> 63 == 0 {
+                    assert_eq!(want, 0.0, "same sign of y: ({y0:e}, {x0:e}) → ({y1:e}, {x1:e})");
+                    continue;
+                }
+                let got = whirl_turn(y0, x0, y1, x1);
+                assert_eq!(got, want, "({y0:e}, {x0:e}) → ({y1:e}, {x1:e})");
+                checked += 1;
+                turns += usize::from(got != 0.0);
+            }
+        }
+        assert!(checked > 300_000 && turns > 100_000, "{checked} pairs, {turns} turns");
+    }
+
+    fn paper_sim() -> TruthIntegrator {
+        TruthIntegrator::new(&Rotor::new(presets::paper()).unwrap(), TruthSettings::default()).unwrap()
+    }
+
+    /// The whirl angle atan2 + 2π n against the sum of increments it
+    /// replaced, after every sub-step of the paper's run-up from rest
+    /// (through the origin at the start) well into the rub (0.663 s on):
+    /// the same turns, and the difference stays within the rounding that
+    /// the sum accumulates, k ε max |φ*| after k sub-steps. Measured over
+    /// 1.2 s: max |Δ| 1.3e-12 rad (155.8 rad at 1.2 s); the new form rounds
+    /// once per read.
+    #[test]
+    fn whirl_angle_equals_the_summed_increments() {
+        let mut sim = paper_sim();
+        let (y, x) = sim.monitor_yx();
+        let mut prev = y.atan2(x);
+        let mut sum = prev;
+        let (mut max_d, mut max_angle) = (0.0f64, 0.0f64);
+        for k in 1..=120_000u64 {
+            sim.advance_steps(1);
+            let (y, x) = sim.monitor_yx();
+            let raw = y.atan2(x);
+            sum += reference_increment(raw, prev);
+            prev = raw;
+            let got = sim.whirl_angle();
+            max_angle = max_angle.max(got.abs());
+            let d = (got - sum).abs();
+            max_d = max_d.max(d);
+            assert!(
+                d <= k as f64 * f64::EPSILON * max_angle.max(PI),
+                "k {k}: {got} vs {sum}"
+            );
+        }
+        println!("whirl angle at 1.2 s {sum:.6} rad; max |Δ| against the summed increments {max_d:.2e} rad");
+        assert!(sim.contact_steps()[0] > 1000 && max_angle > 100.0);
+    }
+
+    /// What a user reads off the last second of a 5 s run, as in
+    /// `docs/truth-step.md`.
+    #[derive(Debug, Default)]
+    struct RubStats {
+        first_contact: f64,
+        whirl_rate: f64,
+        contact_fraction: f64,
+        mean_force: f64,
+    }
+
+    impl RubStats {
+        /// The digits that `docs/truth-step.md` prints.
+        fn printed(&self) -> String {
+            format!(
+                "{:.5} s, {:.3} rad/s, {:.3}, {:.0} N",
+                self.first_contact, self.whirl_rate, self.contact_fraction, self.mean_force
+            )
+        }
+    }
+
+    /// The sub-step's inputs from the grid run-up and the table sin/cos
+    /// against the exact ones (`SpeedProfile`'s functions and libm's
+    /// sin_cos, the formulation before), over the paper's 5 s run-up
+    /// sampled every 0.1 ms. Measured: max |Δφ| 2.3e-13 rad, max |ΔΩ| / Ω_f
+    /// 2.6e-16 (the speed's own rounding, `speed::tests`); before the first
+    /// contact the displacements differ by at most 9.9e-15 of their size
+    /// (asserted 1e-12, the agreement issue 8 asks of an optimised path);
+    /// the first contact falls on the same sub-step; the rub statistics
+    /// of `docs/truth-step.md` (0.66325 s, 219.684 rad/s, 0.356, 50,790 N)
+    /// agree to the printed digits (measured: whirl rate 219.6837457546061
+    /// against 219.683745754607 rad/s, contact fraction 0.3559 both, mean
+    /// force 50789.73343692 N both).
+    #[test]
+    fn grid_inputs_agree_with_the_exact_ones() {
+        let rotor = Rotor::new(presets::paper()).unwrap();
+        let n = rotor.n_dof();
+        let omega_final = 35.0 * 2.0 * PI;
+        let mut sims = [paper_sim(), paper_sim()];
+        sims[1].use_exact_inputs();
+        let (mut dphi, mut domega, mut pre_contact) = (0.0f64, 0.0f64, 0.0f64);
+        let mut stats = [RubStats::default(), RubStats::default()];
+        let mut w0 = [0.0; 2];
+        let mut counts = [(0usize, 0.0f64); 2];
+        for i in 1..=50_000 {
+            let t = i as f64 * 1e-4;
+            for (j, sim) in sims.iter_mut().enumerate() {
+                sim.advance_to(t);
+                if i == 40_000 {
+                    w0[j] = sim.whirl_angle();
+                }
+                if i > 40_000 {
+                    let f = sim.contact_forces()[0];
+                    if f.in_contact {
+                        counts[j].0 += 1;
+                        counts[j].1 += f.fy.hypot(f.fx);
+                    }
+                }
+            }
+            let [fast, exact] = &sims;
+            dphi = dphi.max((fast.phi() - exact.phi()).abs());
+            domega = domega.max((fast.omega() - exact.omega()).abs() / omega_final);
+            if exact.first_contact_time().is_none() {
+                assert!(fast.first_contact_time().is_none(), "t {t}");
+                let (a, b) = (fast.state(), exact.state());
+                pre_contact = pre_contact.max((a - &b).rows(0, n).amax() / b.rows(0, n).amax());
+            }
+        }
+        for (j, sim) in sims.iter().enumerate() {
+            stats[j] = RubStats {
+                first_contact: sim.first_contact_time().unwrap(),
+                whirl_rate: sim.whirl_angle() - w0[j],
+                contact_fraction: counts[j].0 as f64 / 10_000.0,
+                mean_force: counts[j].1 / 10_000.0,
+            };
+        }
+        println!(
+            "max |Δφ| {dphi:.2e} rad, max |ΔΩ|/Ω_f {domega:.2e}, displacements before contact {pre_contact:.2e}\n  grid/table: {:?}\n  exact:      {:?}",
+            stats[0], stats[1]
+        );
+        assert!(dphi <= 4.0 * f64::EPSILON * (1000.0 + omega_final * 0.5), "{dphi:e}");
+        assert!(domega <= 1e-15, "{domega:e}");
+        assert!(pre_contact <= 1e-12, "{pre_contact:e}");
+        assert_eq!(stats[0].first_contact.to_bits(), stats[1].first_contact.to_bits());
+        // docs/truth-step.md, μ = 0.2, 10 µs
+        let documented = "0.66325 s, 219.684 rad/s, 0.356, 50790 N";
+        assert_eq!(stats[1].printed(), documented);
+        assert_eq!(stats[0].printed(), documented);
+    }
 
     /// Wherever the shortcut says "inside", `contact_force` returns no force,
     /// bit for bit: 200,000 points at radii within 1e-9 of the clearance and
