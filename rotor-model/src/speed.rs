@@ -219,7 +219,7 @@ fn table() -> &'static [[f64; 2]; TURN] {
 /// libm.
 #[inline]
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
-    if !(x.abs() < TABLE_MAX) {
+    if x.is_nan() || x.abs() >= TABLE_MAX {
         return x.sin_cos();
     }
     if x == 0.0 {
