@@ -115,7 +115,7 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
 (instruction counts from the callgrind table above, AVX2 code paths):
 
 - EKF `paper` step (fastest: `modal`). Sessions 4 and 5 took it from 296k to about 136k
-  instructions: the fused predict + update (one sweep), then in session 5 the sweep in
+  instructions, session 6 to 117k (bit for bit; see the profile notes). Sessions 4–5: the fused predict + update (one sweep), then in session 5 the sweep in
   4-column register tiles (74k → 36k, bit for bit the column sweep), `P·G` and `P·R` by a
   register-tile panel product (bit for bit faer's at these sizes) and the cheaper process
   model (15k → 9k). What is left per step: the sweep ≈ 36k (its rank loop ≈ 12k, near the
@@ -133,14 +133,14 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   session 5, bit for bit). Its largest items now are the back end's low-rank set-up
   `Y = P R`, `Rᵀ Y`, `Z` (≈ 140k, fixed by the rank-20 compressed factor), the sweep with 48
   rank terms (≈ 118k) and the 20 sub-steps' propagation (≈ 114k).
-- Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (the default) takes about 2,450 instructions
-  per sub-step (3,352 at the start of session 5, the same trajectory bit for bit): the
-  linear step with its probes ≈ 1,500 (of which the arithmetic ≈ 700, the rest loop and
-  group overhead on 32 padded rows per plane), the speed profile (`expm1` + `exp`) 158,
-  `atan2` of the whirl angle 142, `sin_cos` of the unbalance 138, the rest ≈ 470. The goal
-  needs about 1,100–1,400. Recurrences for `sin_cos` and the speed profile and an
-  unwrapping without `atan2` would save 200–300 but change the trajectory at rounding level
-  and the FMU's whirl outputs, so they need their own tolerance tests; not done.
+- Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (the default) takes 1,502 instructions per
+  sub-step since session 6 (2,447 at its start, 3,352 at the start of session 5): the
+  linear step with its probes ≈ 1,040, the rest ≈ 460 (Hermite coefficients ≈ 50, the
+  unbalance loop and formula ≈ 120, the contact loop ≈ 40, carry checks and prologue
+  ≈ 55). On this AMD EPYC the linear step's time follows its instruction count only
+  weakly (1,432 → 903 instructions, 123 → ≈ 114 ns), and without hardware counters in
+  the VM its limit is not identified. Left: the external-force columns when the FMU
+  input is 0, merging the small dense blocks of a plane into one chunk.
 - The paper scenario through the FMU (`fmu_paper_ekf_modal`): callgrind of one iteration
   (2.66e9 instructions in session 5): the FMU's `fmi2DoStep` 1.69e9, the modal EKF 0.67e9,
   `contact_estimates` 0.05e9 (four strided rows of T per step), `Plan::new` 0.09e9, FMU
@@ -163,7 +163,43 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   depends on the SIMD instructions faer finds at run time (paper rotor: blocks 9 + 10,
   cond(T) 137, on an Intel Xeon with AVX-512; 3 + 5 + 10, cond(T) 223, on an AMD EPYC with
   AVX2), so instruction counts and times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 5's profile pass (every change bit for bit the same results, checked by state
+PROFILE_NOTES = """Session 6's profile pass (callgrind, AVX2 code paths; the state digests say which
+changes keep the results bit for bit):
+
+- Truth, Modal: fused multiply–adds (`f64::mul_add`: vfmadd on AVX2/AVX-512, a correctly
+  rounded software fma elsewhere, so every machine gives the same bits) and kernels with
+  their column counts fixed at compile time (inputs per plane gathered once, diagonal
+  groups of 1–6 chunks, dense blocks up to 16, probes of 8–64; a run-time fallback
+  checked bit for bit): 2,447 → 1,929 instructions per sub-step on its own. The run-up's
+  Ω, Ω̇, φ on the grid from one expm1 and one exp per 256 sub-steps, the unbalance's
+  sin/cos from a 256-entry table with short polynomials, the whirl angle as atan2 + 2π
+  × a turn count kept from the sign of y (atan2 only when the angle is read), less
+  per-step bookkeeping: 2,447 → 1,990 on its own. Together 1,502. Both change the
+  trajectory at rounding level (against the step before: 1.8e-15 of the largest
+  displacement at 0.8 s, 7.1e-13 at 5 s for the FMA; inputs Ω 2.6e-16 relative, φ ≤
+  1.03 ε (|φ| + Ω_f τ), sin/cos 1.1e-16 of libm); Modal vs Blocked stays within the
+  asserted 1e-9 and the 5 s rub statistics are the same to the printed digits. On
+  this AMD EPYC the time fell much less than the count: the linear step alone went from
+  123 to about 114 ns for 1,432 → 903 instructions (timed under load).
+- EKF (bit for bit): the fused sweep checks P⁺ for NaN/inf on the values it stores
+  (`Backend::fused_covariance` reports it; the separate pass over P⁺, 4.7k, is gone);
+  a constant measurement Jacobian is filled once and a process Jacobian that writes
+  every entry is not zeroed first (≈ 6.4k); the gain in one register pass; S, the
+  4-row predict and the Jacobian cache compare in single passes.
+  `paper` 135.6k → 117.0k instructions per contact step, `stabilised` 528.4k → 505.6k.
+  `ContactForceEstimator::contact_estimate(plane)` reads one plane from contiguous rows
+  of T (9,972 → 754 instructions per read; the harness reads it every step).
+  Replacing faer's products on the 3/5/10-state cluster blocks by a hand-written
+  register kernel was tried and was slower (44.7M against 40.7M instructions per 300
+  steps), so they stay in faer.
+- Harness: with estimator blocks the FMUs step on a second thread in 16-step chunks
+  ahead of the estimators and the recording (`rotorsim run --serial` for one thread;
+  `results.csv` byte-identical, tested). The work is the same; the critical path of
+  the paper scenario falls from 2.15e9 to 1.38e9 instructions (per-thread callgrind),
+  so the wall time falls only when the second core is free. Bench ids
+  `fmu_paper_ekf_modal` (pipelined) and `fmu_paper_ekf_modal_serial`.
+
+Session 5's profile pass (every change bit for bit the same results, checked by state
 digests: `truth_profile` prints one of the end state, `ekf/examples/process_digest` one of
 x̂ and P after 1,000 samples in four configurations):
 
@@ -402,8 +438,15 @@ def main():
     if paper_ekf:
         # The goal names the paper EKF, not its coordinates: the fastest of the
         # physical (`fmu_paper_ekf`) and modal (`fmu_paper_ekf_modal`) runs counts, named.
+        # Pipelined runs (the default since session 6) use the second core: the serial
+        # figure is named beside it.
         sid, t = min(paper_ekf.items(), key=lambda kv: kv[1])
-        GOALS.append(("paper scenario through the FMU + the paper EKF ≥ 20× real time", f"{sid}: {5 / t:.1f}×", 5 / t >= 20))
+        serial = {k: v for k, v in paper_ekf.items() if k.endswith("_serial")}
+        extra = ""
+        if serial and not sid.endswith("_serial"):
+            ssid, st = min(serial.items(), key=lambda kv: kv[1])
+            extra = f" on 2 threads ({ssid}: {5 / st:.1f}× on one)"
+        GOALS.append(("paper scenario through the FMU + the paper EKF ≥ 20× real time", f"{sid}: {5 / t:.1f}×{extra}", 5 / t >= 20))
     ests = []
     log1 = out / "rotorsim_1.log"
     if log1.exists():
