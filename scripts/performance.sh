@@ -2,7 +2,8 @@
 # Issue 8: runs the performance benches and the Python baselines on this
 # machine, in one go, and writes docs/performance.md (tables of ours against
 # each baseline, medians and ratios from this run) and
-# docs/ekf_step_vs_mesh.png. Takes about 10-15 minutes on the 2-core box.
+# docs/ekf_step_vs_mesh.png. Takes about 22 minutes on the quiet 2-core box from
+# a cold build (about 12 of them benches and the callgrind pass).
 #
 #   scripts/performance.sh            # everything
 #   ONLY_TAIL=1 scripts/performance.sh   # keep the benches, redo the rest

@@ -120,28 +120,35 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   register-tile panel product (bit for bit faer's at these sizes) and the cheaper process
   model (15k → 9k). What is left per step: the sweep ≈ 36k (its rank loop ≈ 12k, near the
   floor of this formulation), `W = PΛᵀ` ≈ 8k, the larger-block faer products ≈ 7–10k, `P·G`
-  ≈ 14k, the finiteness check of P ≈ 5k (folding it into the sweep needs a change of the
-  `Backend` interface), `S` ≈ 3.5k, the zeroing of the Jacobian buffers ≈ 5k. The 20×
-  filterpy goal needs roughly another halving. The modal filter is opt-in
+  ≈ 14k, `S` ≈ 3.5k (session 6 folded the finiteness check of P, ≈ 5k, into the sweep
+  and stopped zeroing the Jacobian buffers, ≈ 6k). In session 8's quiet run
+  (2026-12-24) the step took 12.1 µs against filterpy's 165.3 µs (13.7×): the 20×
+  goal needs it about 1.5× faster again. The modal filter is opt-in
   (`coordinates = "modal"`), not the default: it agrees with the physical filter to 1.1e-7
   relative in the state along the paper run into contact (test
   `ekf/tests/modal_equivalence.rs`, asserted 1e-6), not to 1e-12, because the per-block
   exponentials differ from the physical one at 1e-12 and the filter (R = 1e-12 m²)
   amplifies that, and the MHE refuses modal coordinates.
 - EKF `stabilised` / `paper` (`modal`) stays within 4× because the stabilised step got
-  cheaper with the paper step: 767k → about 530k instructions (process model 399k → 194k in
-  session 5, bit for bit). Its largest items now are the back end's low-rank set-up
+  cheaper with the paper step: 767k → 506k instructions (process model 399k → 194k in
+  session 5, the rest in session 6, bit for bit). In instructions it is 4.3× the paper
+  step, in time 3.3× (session 8's run): it runs about 12.6 instructions per ns against
+  the paper step's 9.7, its extra work being long vectorised loops. Its largest items now are the back end's low-rank set-up
   `Y = P R`, `Rᵀ Y`, `Z` (≈ 140k, fixed by the rank-20 compressed factor), the sweep with 48
   rank terms (≈ 118k) and the 20 sub-steps' propagation (≈ 114k).
 - Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (the default) takes 1,502 instructions per
   sub-step since session 6 (2,447 at its start, 3,352 at the start of session 5): the
   linear step with its probes ≈ 1,040, the rest ≈ 460 (Hermite coefficients ≈ 50, the
   unbalance loop and formula ≈ 120, the contact loop ≈ 40, carry checks and prologue
-  ≈ 55). On this AMD EPYC the linear step's time follows its instruction count only
-  weakly (1,432 → 903 instructions, 123 → ≈ 114 ns), and without hardware counters in
-  the VM its limit is not identified. Left: the external-force columns when the FMU
+  ≈ 55). Between the quiet runs of session 5 and session 8 on the same kind of CPU (AMD
+  EPYC, AVX2) 2,447 → 1,502 instructions (−39 %) took the 5 s run-up from 147.0 to
+  105.0 ms (−29 %): 36.2× → 44.1× numpy and 13.0 → 17.1 run-ups/s. 50× needs about 12 %
+  less time again, 20 run-ups/s about 15 %; without hardware counters in the VM the
+  limit of the linear step is not identified. Left: the external-force columns when the FMU
   input is 0, merging the small dense blocks of a plane into one chunk.
-- The paper scenario through the FMU (`fmu_paper_ekf_modal`): callgrind of one iteration
+- The paper scenario through the FMU (`fmu_paper_ekf_modal`) is met since session 6
+  pipelined the FMUs onto the second core (session 8: 34.5× real time pipelined, 22.9×
+  serial; session 5: 19.9× serial). Callgrind of one serial iteration
   (2.66e9 instructions in session 5): the FMU's `fmi2DoStep` 1.69e9, the modal EKF 0.67e9,
   `contact_estimates` 0.05e9 (four strided rows of T per step), `Plan::new` 0.09e9, FMU
   instantiation 0.09e9 (each instance repeats the modal set-up), CSV 0.04e9 (0.10e9 before
@@ -178,9 +185,10 @@ changes keep the results bit for bit):
   trajectory at rounding level (against the step before: 1.8e-15 of the largest
   displacement at 0.8 s, 7.1e-13 at 5 s for the FMA; inputs Ω 2.6e-16 relative, φ ≤
   1.03 ε (|φ| + Ω_f τ), sin/cos 1.1e-16 of libm); Modal vs Blocked stays within the
-  asserted 1e-9 and the 5 s rub statistics are the same to the printed digits. On
-  this AMD EPYC the time fell much less than the count: the linear step alone went from
-  123 to about 114 ns for 1,432 → 903 instructions (timed under load).
+  asserted 1e-9 and the 5 s rub statistics are the same to the printed digits. Timed
+  under load in session 6, the linear step alone went only from 123 to about 114 ns for
+  1,432 → 903 instructions; in session 8's quiet run the whole 5 s run-up took 105.0 ms
+  against session 5's 147.0 ms on the same kind of CPU (−29 % for −39 % instructions).
 - EKF (bit for bit): the fused sweep checks P⁺ for NaN/inf on the values it stores
   (`Backend::fused_covariance` reports it; the separate pass over P⁺, 4.7k, is gone);
   a constant measurement Jacobian is filled once and a process Jacobian that writes
