@@ -337,13 +337,14 @@ def main():
         "BlockedGemv": "two 36×36 planes, nalgebra `gemv` chain",
         "Blocked": "two 36×36 planes, fused vectorised product",
         "Modal": "block-diagonal (modal) form, fused vectorised blocks",
+        "Modal_integration": "the same, integration only (set-up untimed, as numpy's)",
     }
     methods = [m for m in ("Full", "BlockedGemv", "Blocked", "Modal") if m in ids(crit, "truth_paper_5s_10us")]
     methods += [m for m in ids(crit, "truth_paper_5s_10us") if m not in methods]
     full = median_s(crit, "truth_paper_5s_10us", "Full")
     w("| implementation | median | vs numpy | vs naive dense (full) |")
     w("|---|---:|---:|---:|")
-    w(f"| numpy {numpy['numpy_version']} / scipy {numpy['scipy_version']} loop | {fmt(t_np)} | 1.0× | |")
+    w(f"| numpy {numpy['numpy_version']} / scipy {numpy['scipy_version']} loop (its expm set-up untimed) | {fmt(t_np)} | 1.0× | |")
     truth = {}
     for m in methods:
         t = median_s(crit, "truth_paper_5s_10us", m)
@@ -351,10 +352,20 @@ def main():
         tag = " (default)" if m == TRUTH_DEFAULT else ""
         w(f"| ours, {labels.get(m, m)}{tag} | {fmt(t)} | {ratio(t_np, t)} | {ratio(full, t)} |")
     w("")
-    got = {m: t for m, t in truth.items() if t}
-    if got:
+    w("Every row but `Modal_integration` times `TruthIntegrator::new` (the exact")
+    w("discretisation and, for Modal, the block diagonalisation) with the run; the numpy")
+    w("script starts its timer after its expm, so the goal compares its loop with")
+    w("`Modal_integration`, the default method's run with its set-up outside the timing.")
+    w("")
+    loop_t = truth.get("Modal_integration")
+    got = {m: t for m, t in truth.items() if t and m != "Modal_integration"}
+    if loop_t:
+        with_setup = f", with its set-up {t_np / got['Modal']:.1f}×" if got.get("Modal") else ""
+        GOALS.append(("truth 5 s at 10 µs ≥ 50× numpy (integration against numpy's loop)",
+                      f"Modal_integration: {t_np / loop_t:.1f}×{with_setup}", t_np / loop_t >= 50))
+    elif got:
         m = min(got, key=got.get)
-        GOALS.append(("truth 5 s at 10 µs ≥ 50× numpy (fastest method)", f"{m}: {t_np / got[m]:.1f}×", t_np / got[m] >= 50))
+        GOALS.append(("truth 5 s at 10 µs ≥ 50× numpy (fastest method, set-up timed)", f"{m}: {t_np / got[m]:.1f}×", t_np / got[m] >= 50))
     ours, theirs = numpy["ours"], numpy["numpy"]
     w("Agreement of the numpy run with ours: the state at 0.5 s (before the first contact)")
     w(f"differs by {numpy['eta_0_5_rel_diff']:.1e} relative to its largest entry — the two")

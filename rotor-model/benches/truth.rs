@@ -3,13 +3,16 @@
 //! vectorised plane-blocked product, the same blocks as a chain
 //! of nalgebra `gemv` calls (before the profile pass), the full n×n
 //! product (the naive dense path) and the modal (block-diagonal) step
-//! (the default);
+//! (the default), each with its set-up (discretisation, block
+//! diagonalisation) inside the timing; `Modal_integration`, the default
+//! method with the set-up outside the timing, as the numpy baseline times
+//! only its loop;
 //! run-ups on both cores (regime-map throughput); 1000 sub-steps on finer
 //! meshes.
 //!
 //! `cargo bench -p rotor-model --bench truth`
 
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use rotor_model::{LinearMethod, Rotor, TruthIntegrator, TruthSettings, presets};
 
 fn paper_run(c: &mut Criterion) {
@@ -38,6 +41,30 @@ fn paper_run(c: &mut Criterion) {
             })
         });
     }
+    // Like for like with `python/baselines/numpy_truth.py`, whose timer starts
+    // after scipy's expm: TruthIntegrator::new (discretisation and block
+    // diagonalisation, ≈ 8 % of the instructions of the 5 s run) is the
+    // untimed set-up of each iteration.
+    g.bench_function("Modal_integration", |b| {
+        b.iter_batched(
+            || {
+                TruthIntegrator::new(
+                    &rotor,
+                    TruthSettings {
+                        linear: LinearMethod::Modal,
+                        ..Default::default()
+                    },
+                )
+                .unwrap()
+            },
+            |mut sim| {
+                sim.advance_to(5.0);
+                assert_eq!(sim.steps(), 500_000);
+                sim.contact_steps()[0]
+            },
+            BatchSize::PerIteration,
+        )
+    });
     g.finish();
 }
 
