@@ -33,6 +33,7 @@ run target/release/examples/export_truth_model "$OUT/truth_model.json"
 run target/release/examples/export_paper_step "$OUT/paper_step.json"
 
 log "baselines (Python, single-threaded BLAS)"
+rm -f "$OUT/numpy_truth_2.json" "$OUT/filterpy_step_2.json"
 run "$PY" python/baselines/numpy_truth.py "$OUT/truth_model.json" --repeat 3 --json "$OUT/numpy_truth.json"
 run "$PY" python/baselines/filterpy_step.py "$OUT/paper_step.json" --repeat 3000 --json "$OUT/filterpy_step.json"
 
@@ -47,6 +48,10 @@ run cargo bench -p ekf --bench estimator -- estimator_step 2>&1 | tee "$OUT/benc
 EKF_STEP_PNG="$ROOT/docs/ekf_step_vs_mesh.png" run cargo bench -p ekf --bench step 2>&1 | tee "$OUT/bench_step.txt" | grep -E 'time:|wrote' || true
 run cargo bench -p fmu-export --bench fmi_overhead 2>&1 | tee "$OUT/bench_fmi.txt" | grep -E 'time:' || true
 run cargo bench -p cosim-harness --bench scenario 2>&1 | tee "$OUT/bench_scenario.txt" | grep -E 'time:' || true
+
+log "baselines again, after the benches (the report takes the faster median of the two)"
+run "$PY" python/baselines/numpy_truth.py "$OUT/truth_model.json" --repeat 3 --json "$OUT/numpy_truth_2.json"
+run "$PY" python/baselines/filterpy_step.py "$OUT/paper_step.json" --repeat 3000 --json "$OUT/filterpy_step_2.json"
 
 fi  # ONLY_TAIL: rerun only the scenario timing, the profile and the report
 

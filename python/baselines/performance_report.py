@@ -246,6 +246,15 @@ x̂ and P after 1,000 samples in four configurations):
   scan for `Py_Initialize`, the column-wise gain, the band solve's contiguous panels."""
 
 
+def fastest_round(out, stem):
+    """The baseline's JSON with the smaller median of `<stem>.json` and
+    `<stem>_2.json` (the run after the benches, if there is one), and the
+    medians of both as text."""
+    runs = [json.loads(f.read_text()) for f in (out / f"{stem}.json", out / f"{stem}_2.json") if f.exists()]
+    best = min(runs, key=lambda r: r["median_s"])
+    return best, " / ".join(fmt(r["median_s"]) for r in runs)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="out/performance")
@@ -253,8 +262,8 @@ def main():
     ap.add_argument("--doc", default="docs/performance.md")
     a = ap.parse_args()
     out, crit = Path(a.out), a.criterion
-    numpy = json.loads((out / "numpy_truth.json").read_text())
-    fpy = json.loads((out / "filterpy_step.json").read_text())
+    numpy, numpy_rounds = fastest_round(out, "numpy_truth")
+    fpy, fpy_rounds = fastest_round(out, "filterpy_step")
     machine = (out / "machine.txt").read_text().strip()
     commands = (out / "commands.txt").read_text().strip()
     L = []
@@ -267,7 +276,9 @@ def main():
     w("`target/criterion/<group>/<id>/new/estimates.json`; the Python baselines time")
     w("themselves (`time.perf_counter`, median) with OpenBLAS pinned to one thread.")
     w("The machine is shared (other jobs were running), so read the ratios rather than")
-    w("the absolute times.")
+    w("the absolute times. Each Python baseline runs twice, before and after the criterion")
+    w("benches, and the faster of its two medians is the one used (the baseline at its best:")
+    w(f"filterpy {fpy_rounds}, numpy {numpy_rounds}).")
     w("")
     w("```text")
     w(machine)
