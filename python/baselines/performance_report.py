@@ -121,9 +121,11 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   model (15k → 9k). What is left per step: the sweep ≈ 36k (its rank loop ≈ 12k, near the
   floor of this formulation), `W = PΛᵀ` ≈ 8k, the larger-block faer products ≈ 7–10k, `P·G`
   ≈ 14k, `S` ≈ 3.5k (session 6 folded the finiteness check of P, ≈ 5k, into the sweep
-  and stopped zeroing the Jacobian buffers, ≈ 6k). In session 8's quiet run
-  (2026-12-24) the step took 12.1 µs against filterpy's 165.3 µs (13.7×): the 20×
-  goal needs it about 1.5× faster again. The modal filter is opt-in
+  and stopped zeroing the Jacobian buffers, ≈ 6k). In session 8's three runs
+  (2026-12-24) the step took 11.6–12.7 µs against filterpy's 164–165 µs (13–14×; in
+  the second run filterpy's only round took 360 µs and reruns minutes later 171–183 µs,
+  which is why each baseline now runs twice): the 20× goal needs the step about 1.5×
+  faster again. The modal filter is opt-in
   (`coordinates = "modal"`), not the default: it agrees with the physical filter to 1.1e-7
   relative in the state along the paper run into contact (test
   `ekf/tests/modal_equivalence.rs`, asserted 1e-6), not to 1e-12, because the per-block
@@ -132,8 +134,8 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
 - EKF `stabilised` / `paper` (`modal`) stays within 4× because the stabilised step got
   cheaper with the paper step: 767k → 506k instructions (process model 399k → 194k in
   session 5, the rest in session 6, bit for bit). In instructions it is 4.3× the paper
-  step, in time 3.3× (session 8's run): it runs about 12.6 instructions per ns against
-  the paper step's 9.7, its extra work being long vectorised loops. Its largest items now are the back end's low-rank set-up
+  step, in time 3.3–3.7× (session 8's runs): it executes about 12 instructions per ns
+  against the paper step's 9–10, its extra work being long vectorised loops. Its largest items now are the back end's low-rank set-up
   `Y = P R`, `Rᵀ Y`, `Z` (≈ 140k, fixed by the rank-20 compressed factor), the sweep with 48
   rank terms (≈ 118k) and the 20 sub-steps' propagation (≈ 114k).
 - Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (the default) takes 1,502 instructions per
@@ -141,14 +143,16 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   linear step with its probes ≈ 1,040, the rest ≈ 460 (Hermite coefficients ≈ 50, the
   unbalance loop and formula ≈ 120, the contact loop ≈ 40, carry checks and prologue
   ≈ 55). Between the quiet runs of session 5 and session 8 on the same kind of CPU (AMD
-  EPYC, AVX2) 2,447 → 1,502 instructions (−39 %) took the 5 s run-up from 147.0 to
-  105.0 ms (−29 %): 36.2× → 44.1× numpy and 13.0 → 17.1 run-ups/s. 50× needs about 12 %
-  less time again, 20 run-ups/s about 15 %; without hardware counters in the VM the
+  EPYC, AVX2) 2,447 → 1,502 instructions (−39 %) took the 5 s run-up with its set-up
+  from 147.0 to 105–110 ms (−27 %): 36.2× → 44× numpy, and 13.0 → 16–17 run-ups/s.
+  Timed like numpy's loop (set-up untimed, since session 8) the run takes about 100 ms,
+  48.7× in the run above: 50× needs about 3 % less time, 20 run-ups/s about 20 %;
+  without hardware counters in the VM the
   limit of the linear step is not identified. Left: the external-force columns when the FMU
   input is 0, merging the small dense blocks of a plane into one chunk.
 - The paper scenario through the FMU (`fmu_paper_ekf_modal`) is met since session 6
-  pipelined the FMUs onto the second core (session 8: 34.5× real time pipelined, 22.9×
-  serial; session 5: 19.9× serial). Callgrind of one serial iteration
+  pipelined the FMUs onto the second core (session 8: 31–35× real time pipelined,
+  21.5–23× serial; session 5: 19.9× serial). Callgrind of one serial iteration
   (2.66e9 instructions in session 5): the FMU's `fmi2DoStep` 1.69e9, the modal EKF 0.67e9,
   `contact_estimates` 0.05e9 (four strided rows of T per step), `Plan::new` 0.09e9, FMU
   instantiation 0.09e9 (each instance repeats the modal set-up), CSV 0.04e9 (0.10e9 before
@@ -187,8 +191,8 @@ changes keep the results bit for bit):
   1.03 ε (|φ| + Ω_f τ), sin/cos 1.1e-16 of libm); Modal vs Blocked stays within the
   asserted 1e-9 and the 5 s rub statistics are the same to the printed digits. Timed
   under load in session 6, the linear step alone went only from 123 to about 114 ns for
-  1,432 → 903 instructions; in session 8's quiet run the whole 5 s run-up took 105.0 ms
-  against session 5's 147.0 ms on the same kind of CPU (−29 % for −39 % instructions).
+  1,432 → 903 instructions; in session 8's runs the whole 5 s run-up took 105–110 ms
+  against session 5's 147.0 ms on the same kind of CPU (−27 % for −39 % instructions).
 - EKF (bit for bit): the fused sweep checks P⁺ for NaN/inf on the values it stores
   (`Backend::fused_covariance` reports it; the separate pass over P⁺, 4.7k, is gone);
   a constant measurement Jacobian is filled once and a process Jacobian that writes
