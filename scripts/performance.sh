@@ -3,7 +3,7 @@
 # machine, in one go, and writes docs/performance.md (tables of ours against
 # each baseline, medians and ratios from this run) and
 # docs/ekf_step_vs_mesh.png. Takes about 22 minutes on the quiet 2-core box from
-# a cold build (about 12 of them benches and the callgrind pass).
+# a cold build, about 8 with the build warm.
 #
 #   scripts/performance.sh            # everything
 #   ONLY_TAIL=1 scripts/performance.sh   # keep the benches, redo the rest

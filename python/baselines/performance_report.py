@@ -372,15 +372,13 @@ def main():
     w("script starts its timer after its expm, so the goal compares its loop with")
     w("`Modal_integration`, the default method's run with its set-up outside the timing.")
     w("")
-    loop_t = truth.get("Modal_integration")
-    got = {m: t for m, t in truth.items() if t and m != "Modal_integration"}
+    loop_t, setup_t = truth.get("Modal_integration"), truth.get("Modal")
+    goal = "truth 5 s at 10 µs ≥ 50× numpy (integration against numpy's loop)"
     if loop_t:
-        with_setup = f", with its set-up {t_np / got['Modal']:.1f}×" if got.get("Modal") else ""
-        GOALS.append(("truth 5 s at 10 µs ≥ 50× numpy (integration against numpy's loop)",
-                      f"Modal_integration: {t_np / loop_t:.1f}×{with_setup}", t_np / loop_t >= 50))
-    elif got:
-        m = min(got, key=got.get)
-        GOALS.append(("truth 5 s at 10 µs ≥ 50× numpy (fastest method, set-up timed)", f"{m}: {t_np / got[m]:.1f}×", t_np / got[m] >= 50))
+        with_setup = f", with its set-up {t_np / setup_t:.1f}×" if setup_t else ""
+        GOALS.append((goal, f"Modal_integration: {t_np / loop_t:.1f}×{with_setup}", t_np / loop_t >= 50))
+    else:
+        GOALS.append((goal, "`Modal_integration` not measured", False))
     ours, theirs = numpy["ours"], numpy["numpy"]
     w("Agreement of the numpy run with ours: the state at 0.5 s (before the first contact)")
     w(f"differs by {numpy['eta_0_5_rel_diff']:.1e} relative to its largest entry — the two")

@@ -15,6 +15,26 @@
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use rotor_model::{LinearMethod, Rotor, TruthIntegrator, TruthSettings, presets};
 
+/// The integrator of `rotor` with `method` (the set-up: discretisation and,
+/// for Modal, block diagonalisation).
+fn integrator(rotor: &Rotor, method: LinearMethod) -> TruthIntegrator {
+    TruthIntegrator::new(
+        rotor,
+        TruthSettings {
+            linear: method,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+/// The paper's 5 s run-up on `sim`; its contact sub-steps.
+fn run_5s(mut sim: TruthIntegrator) -> u64 {
+    sim.advance_to(5.0);
+    assert_eq!(sim.steps(), 500_000);
+    sim.contact_steps()[0]
+}
+
 fn paper_run(c: &mut Criterion) {
     let rotor = Rotor::new(presets::paper()).unwrap();
     let mut g = c.benchmark_group("truth_paper_5s_10us");
@@ -26,19 +46,7 @@ fn paper_run(c: &mut Criterion) {
         LinearMethod::Modal,
     ] {
         g.bench_function(BenchmarkId::from_parameter(format!("{method:?}")), |b| {
-            b.iter(|| {
-                let mut sim = TruthIntegrator::new(
-                    &rotor,
-                    TruthSettings {
-                        linear: method,
-                        ..Default::default()
-                    },
-                )
-                .unwrap();
-                sim.advance_to(5.0);
-                assert_eq!(sim.steps(), 500_000);
-                sim.contact_steps()[0]
-            })
+            b.iter(|| run_5s(integrator(&rotor, method)))
         });
     }
     // Like for like with `python/baselines/numpy_truth.py`, whose timer starts
@@ -47,21 +55,8 @@ fn paper_run(c: &mut Criterion) {
     // untimed set-up of each iteration.
     g.bench_function("Modal_integration", |b| {
         b.iter_batched(
-            || {
-                TruthIntegrator::new(
-                    &rotor,
-                    TruthSettings {
-                        linear: LinearMethod::Modal,
-                        ..Default::default()
-                    },
-                )
-                .unwrap()
-            },
-            |mut sim| {
-                sim.advance_to(5.0);
-                assert_eq!(sim.steps(), 500_000);
-                sim.contact_steps()[0]
-            },
+            || integrator(&rotor, LinearMethod::Modal),
+            run_5s,
             BatchSize::PerIteration,
         )
     });
@@ -94,21 +89,7 @@ fn runups_two_threads(c: &mut Criterion) {
                 std::thread::scope(|s| {
                     let handles: Vec<_> = rotors
                         .chunks(2)
-                        .map(|pair| {
-                            s.spawn(move || {
-                                pair.iter()
-                                    .map(|r| {
-                                        let settings = TruthSettings {
-                                            linear: method,
-                                            ..Default::default()
-                                        };
-                                        let mut sim = TruthIntegrator::new(r, settings).unwrap();
-                                        sim.advance_to(5.0);
-                                        sim.contact_steps()[0]
-                                    })
-                                    .sum::<u64>()
-                            })
-                        })
+                        .map(|pair| s.spawn(move || pair.iter().map(|r| run_5s(integrator(r, method))).sum::<u64>()))
                         .collect();
                     handles.into_iter().map(|h| h.join().unwrap()).sum::<u64>()
                 })
