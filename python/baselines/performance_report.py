@@ -404,10 +404,13 @@ def main():
     w("")
     w("### Regime map throughput")
     w("")
-    w("`truth_runups_2_threads/<id>`: four 5 s run-ups (μ = 0.1, 0.2, 0.3, 0.5), two per")
-    w("thread on the two cores — the work of one `validation::run_regime_map` cell each;")
-    w("`4_runups` with the default linear method (Modal since session 4, so the same code as")
-    w("`4_runups_modal`; the two differ only by noise).")
+    w("`truth_runups_2_threads/4_runups`: four 5 s run-ups (μ = 0.1, 0.2, 0.3, 0.5), two per")
+    w("thread on the two cores, with the default linear method (Modal) — the work of four")
+    w("`validation::run_regime_map` cells. Like the map (since session 9) the four share one")
+    w("set-up, timed once per iteration: μ and k_s enter only the contact force, so each cell")
+    w("runs a copy of one integrator with its own (k_s, μ), bit for bit the run of a rotor")
+    w("built with them (`validation/tests/regime_shared.rs`). Session 8's bench set up each")
+    w("run-up on its own (about 10 ms of its 110 ms).")
     w("")
     w("| bench id | median (4 run-ups) | run-ups per second |")
     w("|---|---:|---:|")
@@ -417,9 +420,12 @@ def main():
         if t:
             rates[rid] = 4 / t
             w(f"| {rid} | {fmt(t)} | {4 / t:.1f} |")
-    if rates:
-        rid = max(rates, key=rates.get)
-        GOALS.append(("regime map ≥ 20 run-ups/s on 2 threads", f"{rid}: {rates[rid]:.1f}/s", rates[rid] >= 20))
+    rate = rates.get("4_runups")
+    GOALS.append((
+        "regime map ≥ 20 run-ups/s on 2 threads",
+        f"4_runups: {rate:.1f}/s" if rate else "not measured",
+        bool(rate and rate >= 20),
+    ))
     w("")
 
     # --- FMU

@@ -64,38 +64,40 @@ fn paper_run(c: &mut Criterion) {
 }
 
 /// Four 5 s run-ups (μ = 0.1, 0.2, 0.3, 0.5), two on each of two threads:
-/// the regime map's work (`validation::run_regime_map` runs one run-up per
-/// (μ, k_s) cell on every core). Run-ups per second = 4 / median.
-/// `4_runups` with the default linear method (Modal since 2026-12-13,
-/// Blocked before), `4_runups_modal` with Modal.
+/// the regime map's work (`validation::run_regime_map` sets the integrator
+/// up once, since μ and k_s enter only the contact force, and runs a copy
+/// per (μ, k_s) cell on every core). The set-up is inside the timing, once
+/// per four run-ups. Run-ups per second = 4 / median. The default linear
+/// method (Modal since 2026-12-13, Blocked before).
 fn runups_two_threads(c: &mut Criterion) {
     let mut g = c.benchmark_group("truth_runups_2_threads");
     g.sample_size(10).warm_up_time(std::time::Duration::from_secs(1));
-    let rotors: Vec<Rotor> = [0.1, 0.2, 0.3, 0.5]
-        .iter()
-        .map(|&mu| {
-            let mut cfg = presets::paper();
-            cfg.contacts[0].friction = mu;
-            Rotor::new(cfg).unwrap()
-        })
-        .collect();
-    for (id, method) in [
-        ("4_runups", LinearMethod::default()),
-        ("4_runups_modal", LinearMethod::Modal),
-    ] {
-        let rotors = &rotors;
-        g.bench_function(id, |b| {
-            b.iter(|| {
-                std::thread::scope(|s| {
-                    let handles: Vec<_> = rotors
-                        .chunks(2)
-                        .map(|pair| s.spawn(move || pair.iter().map(|r| run_5s(integrator(r, method))).sum::<u64>()))
-                        .collect();
-                    handles.into_iter().map(|h| h.join().unwrap()).sum::<u64>()
-                })
+    let rotor = Rotor::new(presets::paper()).unwrap();
+    let k_s = presets::paper().contacts[0].stiffness_factor;
+    let mus = [0.1, 0.2, 0.3, 0.5];
+    g.bench_function("4_runups", |b| {
+        b.iter(|| {
+            let base = integrator(&rotor, LinearMethod::default());
+            let base = &base;
+            std::thread::scope(|s| {
+                let handles: Vec<_> = mus
+                    .chunks(2)
+                    .map(|pair| {
+                        s.spawn(move || {
+                            pair.iter()
+                                .map(|&mu| {
+                                    let mut sim = base.clone();
+                                    sim.set_contact_parameters(0, k_s, mu).unwrap();
+                                    run_5s(sim)
+                                })
+                                .sum::<u64>()
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().unwrap()).sum::<u64>()
             })
-        });
-    }
+        })
+    });
     g.finish();
 }
 

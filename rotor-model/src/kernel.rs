@@ -192,6 +192,9 @@ fn dot_chunks<const C: usize>(a: &[f64], b: &[f64]) -> f64 {
             acc[k] = x[k].mul_add(y[k], acc[k]);
         }
     }
+    // as in `dot_any`: without the `black_box` the 8 lanes became four
+    // 2-lane registers (twice the loads and multiply–adds; the same bits)
+    let acc = std::hint::black_box(acc);
     let h = [acc[0] + acc[4], acc[1] + acc[5], acc[2] + acc[6], acc[3] + acc[7]];
     let q = [h[0] + h[2], h[1] + h[3]];
     q[0] + q[1]

@@ -212,6 +212,14 @@ impl Linear {
             _ => unreachable!("scratch of another linear method"),
         }
     }
+
+    /// The modal stepper, if this is the Modal method.
+    pub(crate) fn modal(&self) -> Option<&ModalLinear> {
+        match self {
+            Self::Modal(m) => Some(m),
+            Self::Permuted(_) => None,
+        }
+    }
 }
 
 /// Exact linear stepper on internal coordinates ordered block by block.

@@ -22,7 +22,8 @@
 //! `[[f64; 8]; G]` per column).
 //!
 //! The step, per 8-row chunk, accumulated in registers and stored once
-//! (one `pulp` dispatch for the whole sub-step, `kernel.rs` style: plain
+//! (one `pulp` dispatch for the whole sub-step, or for a whole run of
+//! sub-steps through [`ModalLinear::step_dispatched`]; `kernel.rs` style: plain
 //! loops, the same order of operations on every instruction set). Every
 //! term after the first is one fused multiply–add, fma(a, b, acc) = a b +
 //! acc rounded once (`f64::mul_add`):
@@ -135,6 +136,10 @@ struct Group {
     /// First padded slot of the rows.
     slot: usize,
     kind: Kind,
+    /// The fixed-size kernel of this shape ([`kernel_of`]), chosen once at
+    /// the set-up (one jump per group in the step); 0 for the run-time
+    /// kernel [`group`].
+    kernel: u8,
     /// Tri: the diagonal, sub- and super-diagonal, then the component's
     /// input columns; Dense: the columns of Φ_b, then the input columns.
     data: Vec<[f64; LANES]>,
@@ -168,11 +173,26 @@ fn groups_of(slot: usize, rows: usize, kind: Kind, cols: &[&[f64]]) -> Vec<Group
             chunks: g,
             slot: slot + c0 * LANES,
             kind,
+            kernel: kernel_of(g, kind),
             data,
         });
         c0 += g;
     }
     out
+}
+
+/// The code of the fixed-size kernel for a group of `chunks` chunks:
+/// Tri groups of 1..=6 chunks are 1..=6; dense blocks of b ≤ 8 coordinates
+/// (one chunk) are 6 + b; of 9 ≤ b ≤ 16 (two chunks), 14 + (b − 8); any
+/// other shape 0 (the run-time kernel). `comp_fixed` decodes it.
+fn kernel_of(chunks: usize, kind: Kind) -> u8 {
+    let code = match kind {
+        Kind::Tri if (1..=MAX_GROUP).contains(&chunks) => chunks,
+        Kind::Dense { z_len, .. } if chunks == 1 && (1..=8).contains(&z_len) => 6 + z_len,
+        Kind::Dense { z_len, .. } if chunks == 2 && (9..=16).contains(&z_len) => 6 + z_len,
+        _ => 0,
+    };
+    u8::try_from(code).expect("kernel codes fit in u8")
 }
 
 /// A dense block during the set-up.
@@ -509,6 +529,38 @@ impl ModalLinear {
         });
         std::mem::swap(q, next);
     }
+
+    /// [`ModalLinear::step`] for a caller that already runs inside a `pulp`
+    /// dispatch of [`ModalLinear::arch`] (the truth integrator's run of
+    /// sub-steps: one dispatch per run instead of one per sub-step). The
+    /// same operations; inlined into the caller's instruction set.
+    #[inline(always)]
+    pub(crate) fn step_dispatched(
+        &self,
+        q: &mut DVector<f64>,
+        s: &mut ModalScratch,
+        inputs: &[f64],
+        probe_coords: &[usize],
+        probe_vals: &mut [f64],
+    ) {
+        let ModalScratch { next, w_in } = s;
+        StepOp {
+            me: self,
+            z: q.as_slice(),
+            next: next.as_mut_slice(),
+            w_in,
+            inputs,
+            probe_coords,
+            probe_vals,
+        }
+        .body();
+        std::mem::swap(q, next);
+    }
+
+    /// The instruction set the step dispatches to (detected once).
+    pub(crate) fn arch(&self) -> pulp::Arch {
+        self.arch
+    }
 }
 
 #[cfg(test)]
@@ -568,6 +620,16 @@ impl pulp::WithSimd for StepOp<'_> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.body()
+    }
+}
+
+impl StepOp<'_> {
+    /// The sub-step: plain loops that the caller's instruction set
+    /// compiles (inside `with_simd`, or inside the truth integrator's
+    /// dispatched run).
+    #[inline(always)]
+    fn body(self) {
         let Self {
             me,
             z,
@@ -617,38 +679,36 @@ fn comp_fixed<const NI: usize>(c: &Comp, z: &[f64], inputs: &[f64], next: &mut [
     let gather: &[usize; NI] = c.gather[..NI].try_into().expect("NI inputs");
     let w: [f64; NI] = std::array::from_fn(|k| inputs[gather[k]]);
     for g in &c.groups {
-        match g.kind {
-            Kind::Tri => match g.chunks {
-                1 => tri_fixed::<1, NI>(g, z, next, &w),
-                2 => tri_fixed::<2, NI>(g, z, next, &w),
-                3 => tri_fixed::<3, NI>(g, z, next, &w),
-                4 => tri_fixed::<4, NI>(g, z, next, &w),
-                5 => tri_fixed::<5, NI>(g, z, next, &w),
-                6 => tri_fixed::<6, NI>(g, z, next, &w),
-                _ => generic_group(g, z, &w, next),
-            },
-            Kind::Dense { z_start, z_len } => {
-                let zb = &z[z_start..];
-                match (g.chunks, z_len) {
-                    (1, 1) => dense_fixed::<1, 1, NI>(g, zb, next, &w),
-                    (1, 2) => dense_fixed::<1, 2, NI>(g, zb, next, &w),
-                    (1, 3) => dense_fixed::<1, 3, NI>(g, zb, next, &w),
-                    (1, 4) => dense_fixed::<1, 4, NI>(g, zb, next, &w),
-                    (1, 5) => dense_fixed::<1, 5, NI>(g, zb, next, &w),
-                    (1, 6) => dense_fixed::<1, 6, NI>(g, zb, next, &w),
-                    (1, 7) => dense_fixed::<1, 7, NI>(g, zb, next, &w),
-                    (1, 8) => dense_fixed::<1, 8, NI>(g, zb, next, &w),
-                    (2, 9) => dense_fixed::<2, 9, NI>(g, zb, next, &w),
-                    (2, 10) => dense_fixed::<2, 10, NI>(g, zb, next, &w),
-                    (2, 11) => dense_fixed::<2, 11, NI>(g, zb, next, &w),
-                    (2, 12) => dense_fixed::<2, 12, NI>(g, zb, next, &w),
-                    (2, 13) => dense_fixed::<2, 13, NI>(g, zb, next, &w),
-                    (2, 14) => dense_fixed::<2, 14, NI>(g, zb, next, &w),
-                    (2, 15) => dense_fixed::<2, 15, NI>(g, zb, next, &w),
-                    (2, 16) => dense_fixed::<2, 16, NI>(g, zb, next, &w),
-                    _ => generic_group(g, z, &w, next),
-                }
-            }
+        // one jump per group: the shape was resolved by `kernel_of`
+        macro_rules! dense {
+            ($g:literal, $b:literal) => {
+                dense_fixed::<$g, $b, NI>(g, z, next, &w)
+            };
+        }
+        match g.kernel {
+            1 => tri_fixed::<1, NI>(g, z, next, &w),
+            2 => tri_fixed::<2, NI>(g, z, next, &w),
+            3 => tri_fixed::<3, NI>(g, z, next, &w),
+            4 => tri_fixed::<4, NI>(g, z, next, &w),
+            5 => tri_fixed::<5, NI>(g, z, next, &w),
+            6 => tri_fixed::<6, NI>(g, z, next, &w),
+            7 => dense!(1, 1),
+            8 => dense!(1, 2),
+            9 => dense!(1, 3),
+            10 => dense!(1, 4),
+            11 => dense!(1, 5),
+            12 => dense!(1, 6),
+            13 => dense!(1, 7),
+            14 => dense!(1, 8),
+            15 => dense!(2, 9),
+            16 => dense!(2, 10),
+            17 => dense!(2, 11),
+            18 => dense!(2, 12),
+            19 => dense!(2, 13),
+            20 => dense!(2, 14),
+            21 => dense!(2, 15),
+            22 => dense!(2, 16),
+            _ => generic_group(g, z, &w, next),
         }
     }
 }
@@ -675,9 +735,12 @@ fn tri_fixed<const G: usize, const NI: usize>(g: &Group, z: &[f64], next: &mut [
     let cols = g.data.as_chunks::<G>().0;
     let (diag, rest) = cols.split_first_chunk::<3>().expect("three diagonals");
     let inputs: &[[[f64; LANES]; G]; NI] = rest[..NI].try_into().expect("NI input columns");
-    let zc = chunks::<G>(&z[s..s + span]);
-    let zm = chunks::<G>(&z[s - 1..s - 1 + span]);
-    let zp = chunks::<G>(&z[s + 1..s + 1 + span]);
+    // one bounds check for the three shifted views (the guard zeros make
+    // s − 1 and s + span + 1 valid)
+    let win = &z[s - 1..s + span + 1];
+    let zm = chunks::<G>(&win[..span]);
+    let zc = chunks::<G>(&win[1..span + 1]);
+    let zp = chunks::<G>(&win[2..]);
     let mut acc = [[0.0f64; LANES]; G];
     for ((a, d), z) in acc.iter_mut().zip(&diag[0]).zip(zc) {
         for k in 0..LANES {
@@ -693,17 +756,15 @@ fn tri_fixed<const G: usize, const NI: usize>(g: &Group, z: &[f64], next: &mut [
 }
 
 /// [`group`] for a dense block of B coordinates (G chunks) and NI input
-/// columns known at compile time; `zb` starts at the block's first slot.
+/// columns known at compile time; `z` is the whole padded state.
 #[inline(always)]
-fn dense_fixed<const G: usize, const B: usize, const NI: usize>(
-    g: &Group,
-    zb: &[f64],
-    next: &mut [f64],
-    w: &[f64; NI],
-) {
+fn dense_fixed<const G: usize, const B: usize, const NI: usize>(g: &Group, z: &[f64], next: &mut [f64], w: &[f64; NI]) {
     let span = G * LANES;
     let s = g.slot;
-    let zb: &[f64; B] = zb[..B].try_into().expect("B coordinates");
+    let Kind::Dense { z_start, .. } = g.kind else {
+        unreachable!("dense kernel code on a Tri group")
+    };
+    let zb: &[f64; B] = z[z_start..z_start + B].try_into().expect("B coordinates");
     let cols = g.data.as_chunks::<G>().0;
     let (phi, rest) = cols.split_first_chunk::<B>().expect("B columns of phi");
     let inputs: &[[[f64; LANES]; G]; NI] = rest[..NI].try_into().expect("NI input columns");

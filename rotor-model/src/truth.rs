@@ -638,16 +638,41 @@ impl TruthIntegrator {
     pub fn advance_to(&mut self, t: f64) -> u64 {
         let target = self.grid_index(t);
         let start = self.state.k;
-        while self.state.k < target {
-            self.substep();
-        }
+        self.run(target.saturating_sub(start));
         self.state.k - start
     }
 
     /// Advances by exactly `n` sub-steps.
     pub fn advance_steps(&mut self, n: u64) {
-        for _ in 0..n {
-            self.substep();
+        self.run(n);
+    }
+
+    /// `n` sub-steps. With the Modal method the whole run is one `pulp`
+    /// dispatch, the linear step inlined into it (one dispatch per sub-step
+    /// cost about 110 instructions of the ≈ 1,460 of a sub-step: the call,
+    /// and the step's arguments written and read back); the same
+    /// operations, so the same bits.
+    fn run(&mut self, n: u64) {
+        struct Run<'a> {
+            sim: &'a mut TruthIntegrator,
+            n: u64,
+        }
+        impl pulp::WithSimd for Run<'_> {
+            type Output = ();
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _simd: S) {
+                for _ in 0..self.n {
+                    self.sim.substep::<true>();
+                }
+            }
+        }
+        match self.linear.modal().map(|m| m.arch()) {
+            Some(arch) => arch.dispatch(Run { sim: self, n }),
+            None => {
+                for _ in 0..n {
+                    self.substep::<false>();
+                }
+            }
         }
     }
 
@@ -716,8 +741,11 @@ impl TruthIntegrator {
         }
     }
 
-    /// One sub-step from grid point k to k+1.
-    fn substep(&mut self) {
+    /// One sub-step from grid point k to k+1. `DISPATCHED`: the caller runs
+    /// inside the dispatch of the Modal stepper's instruction set
+    /// ([`TruthIntegrator::run`]).
+    #[inline(always)]
+    fn substep<const DISPATCHED: bool>(&mut self) {
         let h = self.settings.step;
         let k = self.state.k;
         let ([omega0, domega0, phi0], end_speed) = self.speeds(k);
@@ -787,14 +815,19 @@ impl TruthIntegrator {
             u0[slots.input + 1] = f.fx;
         }
         let (y0, x0) = self.monitor_yx();
-        self.linear.step(
-            &mut self.q,
-            &mut self.scratch,
-            &self.inputs,
-            self.n_u0,
-            &self.probe_coords,
-            &mut self.probe_vals,
-        );
+        match (DISPATCHED, &self.linear, &mut self.scratch) {
+            (true, Linear::Modal(m), LinearScratch::Modal(s)) => {
+                m.step_dispatched(&mut self.q, s, &self.inputs, &self.probe_coords, &mut self.probe_vals)
+            }
+            _ => self.linear.step(
+                &mut self.q,
+                &mut self.scratch,
+                &self.inputs,
+                self.n_u0,
+                &self.probe_coords,
+                &mut self.probe_vals,
+            ),
+        }
         self.state.k = k + 1;
         self.state.phi = end_speed[2];
         let (y1, x1) = self.monitor_yx();

@@ -33,7 +33,16 @@ pub fn run_up_summary(
     duration: f64,
     sample: f64,
 ) -> Result<RunSummary, rotor_model::ModelError> {
-    let mut sim = rotor_model::TruthIntegrator::new(rotor, settings)?;
+    Ok(summarize_run_up(
+        rotor_model::TruthIntegrator::new(rotor, settings)?,
+        duration,
+        sample,
+    ))
+}
+
+/// [`run_up_summary`] of an integrator already set up (the regime map
+/// sets up once and runs a copy per cell).
+pub fn summarize_run_up(mut sim: rotor_model::TruthIntegrator, duration: f64, sample: f64) -> RunSummary {
     let window_start = (duration - 1.0).max(0.0);
     let mut window = rotor_model::WhirlWindow::new(window_start, 1.0);
     let mut max_force: f64 = 0.0;
@@ -45,13 +54,13 @@ pub fn run_up_summary(
         // A displacement beyond BLOW_UP_RADIUS is a numerical blow-up of the
         // held contact force (the literal slip form chatters), not physics.
         if !sim.is_finite() || f.radial > BLOW_UP_RADIUS {
-            return Ok(RunSummary {
+            return RunSummary {
                 whirl: None,
                 first_contact: sim.first_contact_time(),
                 max_force_last_second: f64::INFINITY,
                 max_radial_last_second: f64::INFINITY,
                 blew_up_at: Some(sim.time()),
-            });
+            };
         }
         window.push(sim.time(), sim.whirl_angle(), f.in_contact);
         if sim.time() >= window_start {
@@ -59,13 +68,13 @@ pub fn run_up_summary(
             max_radial = max_radial.max(f.radial);
         }
     }
-    Ok(RunSummary {
+    RunSummary {
         whirl: window.summary(),
         first_contact: sim.first_contact_time(),
         max_force_last_second: max_force,
         max_radial_last_second: max_radial,
         blew_up_at: None,
-    })
+    }
 }
 
 /// Radial displacement (m) beyond which a run counts as blown up: 1 m is

@@ -4,10 +4,10 @@
 use std::time::Instant;
 
 use rayon::prelude::*;
-use rotor_model::{ModelError, RotorConfig, TruthSettings, WhirlSummary};
+use rotor_model::{ModelError, Rotor, RotorConfig, TruthIntegrator, TruthSettings, WhirlSummary};
 use serde::Serialize;
 
-use crate::{RunSummary, run_up_summary};
+use crate::{RunSummary, summarize_run_up};
 
 /// Grid and run settings of the map.
 #[derive(Debug, Clone, Serialize)]
@@ -93,14 +93,17 @@ pub fn run_regime_map_with(
 ) -> Result<RegimeMap, ModelError> {
     let points: Vec<(f64, f64)> = s.mu.iter().flat_map(|&m| s.k_s.iter().map(move |&k| (m, k))).collect();
     let start = Instant::now();
+    // μ and k_s enter only the contact force, not the linear part: one
+    // set-up (discretisation, block diagonalisation; ≈ 10 ms, 9 % of a 5 s
+    // run-up) serves every cell, each running its own copy
+    // (`shared_set_up_is_the_fresh_run_bit_for_bit`)
+    let base_sim = TruthIntegrator::new(&Rotor::new(base.clone())?, truth.clone())?;
     let cells = points
         .par_iter()
         .map(|&(mu, k_s)| {
-            let mut cfg = base.clone();
-            cfg.contacts[0].friction = mu;
-            cfg.contacts[0].stiffness_factor = k_s;
-            let rotor = rotor_model::Rotor::new(cfg)?;
-            let run = run_up_summary(&rotor, truth.clone(), s.duration, s.sample)?;
+            let mut sim = base_sim.clone();
+            sim.set_contact_parameters(0, k_s, mu)?;
+            let run = summarize_run_up(sim, s.duration, s.sample);
             tick();
             Ok(RegimeCell { mu, k_s, run })
         })
