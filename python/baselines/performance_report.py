@@ -138,18 +138,18 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   against the paper step's 9–10, its extra work being long vectorised loops. Its largest items now are the back end's low-rank set-up
   `Y = P R`, `Rᵀ Y`, `Z` (≈ 140k, fixed by the rank-20 compressed factor), the sweep with 48
   rank terms (≈ 118k) and the 20 sub-steps' propagation (≈ 114k).
-- Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (the default) takes 1,502 instructions per
-  sub-step since session 6 (2,447 at its start, 3,352 at the start of session 5): the
-  linear step with its probes ≈ 1,040, the rest ≈ 460 (Hermite coefficients ≈ 50, the
-  unbalance loop and formula ≈ 120, the contact loop ≈ 40, carry checks and prologue
-  ≈ 55). Between the quiet runs of session 5 and session 8 on the same kind of CPU (AMD
-  EPYC, AVX2) 2,447 → 1,502 instructions (−39 %) took the 5 s run-up with its set-up
-  from 147.0 to 105–110 ms (−27 %): 36.2× → 44× numpy, and 13.0 → 16–17 run-ups/s.
-  Timed like numpy's loop (set-up untimed, since session 8) the run takes about 100 ms,
-  48.7× in the run above: 50× needs about 3 % less time, 20 run-ups/s about 20 %;
-  without hardware counters in the VM the
-  limit of the linear step is not identified. Left: the external-force columns when the FMU
-  input is 0, merging the small dense blocks of a plane into one chunk.
+- Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (the default) takes 1,292 instructions per
+  sub-step since session 9 (1,502 in session 8, 2,447 at the start of session 6, 3,352 at
+  the start of session 5; out of contact the linear step with its probes ≈ 800, the rest
+  ≈ 460: Hermite coefficients ≈ 50, the unbalance loop and formula ≈ 120, the contact loop
+  ≈ 40, carry checks ≈ 55). Session 8's quiet run (1,502 instructions): the loop 99.6 ms,
+  48.7× numpy's 4.85 s, and 16.3 run-ups/s, each run-up with its own set-up. Session 9's
+  two runs were under heavy, varying load (numpy's own loop 5.06–7.20 s; Blocked, whose
+  code did not change, 202–312 ms) and gave 45.4× and 69.0×, 13.5 and 11.7 run-ups/s:
+  the baseline moved more than the gap, so neither run decides the goal and neither was
+  kept. Left: the external-force columns when the FMU input is 0, merging the small
+  dense blocks of a plane into one chunk, the 2 × 2 rows' diagonals only on the chunks
+  that hold them (about 16).
 - The paper scenario through the FMU (`fmu_paper_ekf_modal`) is met since session 6
   pipelined the FMUs onto the second core (session 8: 31–35× real time pipelined,
   21.5–23× serial; session 5: 19.9× serial). Callgrind of one serial iteration
@@ -174,7 +174,21 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   depends on the SIMD instructions faer finds at run time (paper rotor: blocks 9 + 10,
   cond(T) 137, on an Intel Xeon with AVX-512; 3 + 5 + 10, cond(T) 223, on an AMD EPYC with
   AVX2), so instruction counts and times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 6's profile pass (callgrind, AVX2 code paths; the state digests say which
+PROFILE_NOTES = """Session 9 (truth, Modal, bit for bit: the digest of `truth_profile modal 5.0` stays
+6831f200c278f227): out of contact 1,464 → 1,260 instructions per sub-step ((0.5 s run −
+0.3 s run) / 20,000), 1,502 → 1,292 by the table's (0.8 s − 0.4 s) / 40,000. The probes'
+fixed-length dot product had been compiled to 2-lane registers (the `black_box` that the
+run-time `dot_any` already had keeps it in 4-lane ones: −37); each group's kernel is
+resolved once at the set-up into a code, one jump per group in the step, and the Tri
+kernel reads z through one bounds-checked window instead of three (−64);
+`advance_to`/`advance_steps` run all their sub-steps inside one `pulp` dispatch with the
+linear step inlined, instead of one dispatch per sub-step whose arguments were written
+to the stack and read back (−104). The regime map sets the integrator up once for all
+its cells (μ and k_s enter only the contact force; `validation/tests/regime_shared.rs`
+checks each cell against a rotor built from scratch, bit for bit), and so does the
+`4_runups` bench.
+
+Session 6's profile pass (callgrind, AVX2 code paths; the state digests say which
 changes keep the results bit for bit):
 
 - Truth, Modal: fused multiply–adds (`f64::mul_add`: vfmadd on AVX2/AVX-512, a correctly
