@@ -144,10 +144,16 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   ≈ 460: Hermite coefficients ≈ 50, the unbalance loop and formula ≈ 120, the contact loop
   ≈ 40, carry checks ≈ 55). Session 8's quiet run (1,502 instructions): the loop 99.6 ms,
   48.7× numpy's 4.85 s, and 16.3 run-ups/s, each run-up with its own set-up. Session 9's
-  two runs were under heavy, varying load (numpy's own loop 5.06–7.20 s; Blocked, whose
-  code did not change, 202–312 ms) and gave 45.4× and 69.0×, 13.5 and 11.7 run-ups/s:
-  the baseline moved more than the gap, so neither run decides the goal and neither was
-  kept. Left: the external-force columns when the FMU input is 0, merging the small
+  first two runs were under heavy, varying load (numpy's own loop 5.06–7.20 s; Blocked,
+  whose code did not change, 202–312 ms; 45.4× and 69.0×) and were discarded; its third
+  run is the one above (numpy's first round 4.81 s, as quiet as session 8's). Interleaved
+  runs of the session 8 and session 9 builds (`python/baselines/ab_truth.py`, whole
+  processes, 25 each) gave 12–13 % less wall time, min and median. The run-ups scale
+  worse than the single run: four on two threads take 1.24× the ideal (one set-up and two
+  loops per thread, 10 + 2 × 90 ms), against 1.12× in session 8 (two run-ups with their
+  set-ups per thread) — as if the two vCPUs shared one core's vector units, which a run
+  that is faster on one thread leaves less room to share; not identified without
+  hardware counters. Left: the external-force columns when the FMU input is 0, merging the small
   dense blocks of a plane into one chunk, the 2 × 2 rows' diagonals only on the chunks
   that hold them (about 16).
 - The paper scenario through the FMU (`fmu_paper_ekf_modal`) is met since session 6
