@@ -517,17 +517,14 @@ impl ModalLinear {
         probe_coords: &[usize],
         probe_vals: &mut [f64],
     ) {
-        let ModalScratch { next, w_in } = s;
         self.arch.dispatch(StepOp {
             me: self,
-            z: q.as_slice(),
-            next: next.as_mut_slice(),
-            w_in,
+            q,
+            s,
             inputs,
             probe_coords,
             probe_vals,
         });
-        std::mem::swap(q, next);
     }
 
     /// [`ModalLinear::step`] for a caller that already runs inside a `pulp`
@@ -543,18 +540,15 @@ impl ModalLinear {
         probe_coords: &[usize],
         probe_vals: &mut [f64],
     ) {
-        let ModalScratch { next, w_in } = s;
         StepOp {
             me: self,
-            z: q.as_slice(),
-            next: next.as_mut_slice(),
-            w_in,
+            q,
+            s,
             inputs,
             probe_coords,
             probe_vals,
         }
         .body();
-        std::mem::swap(q, next);
     }
 
     /// The instruction set the step dispatches to (detected once).
@@ -607,9 +601,8 @@ impl ModalLinear {
 /// One sub-step as one `pulp` operation.
 struct StepOp<'a> {
     me: &'a ModalLinear,
-    z: &'a [f64],
-    next: &'a mut [f64],
-    w_in: &'a mut [f64],
+    q: &'a mut DVector<f64>,
+    s: &'a mut ModalScratch,
     inputs: &'a [f64],
     probe_coords: &'a [usize],
     probe_vals: &'a mut [f64],
@@ -627,18 +620,19 @@ impl pulp::WithSimd for StepOp<'_> {
 impl StepOp<'_> {
     /// The sub-step: plain loops that the caller's instruction set
     /// compiles (inside `with_simd`, or inside the truth integrator's
-    /// dispatched run).
+    /// dispatched run). The new state goes to the scratch's `next`, which
+    /// is then swapped with `q`.
     #[inline(always)]
     fn body(self) {
         let Self {
             me,
-            z,
-            next,
-            w_in,
+            q,
+            s: ModalScratch { next: next_v, w_in },
             inputs,
             probe_coords,
             probe_vals,
         } = self;
+        let (z, next) = (q.as_slice(), next_v.as_mut_slice());
         for c in &me.comps {
             let n1 = c.u0_cols.len() + c.hi_cols.len();
             // while the contact forces are zero their columns add ±0: left out
@@ -665,6 +659,7 @@ impl StepOp<'_> {
             let (r, row) = &me.rows[i];
             *v = dot_inline(row, &next[r.clone()]);
         }
+        std::mem::swap(q, next_v);
     }
 }
 
