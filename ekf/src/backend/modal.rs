@@ -398,6 +398,14 @@ impl pulp::WithSimd for LowerSweep<'_> {
 /// test at the end); the column sweep is followed by a pass over `out`.
 fn lower_sweep(inputs: SweepInputs<'_>, out: &mut [f64]) -> bool {
     #[cfg(target_arch = "x86_64")]
+    if let Some(wide) = pulp::x86::V4::try_new() {
+        let simd = *wide;
+        return wide.vectorize(
+            #[inline(always)]
+            || TileSweep { simd, inputs, out }.run_wide(wide),
+        );
+    }
+    #[cfg(target_arch = "x86_64")]
     if let Some(simd) = pulp::x86::V3::try_new() {
         return simd.vectorize(
             #[inline(always)]
@@ -414,6 +422,17 @@ fn lower_sweep(inputs: SweepInputs<'_>, out: &mut [f64]) -> bool {
 /// from 0, as faer's kernel sums at these sizes: the same bits, checked by
 /// the unit test `panel_product_equals_faer`), otherwise by faer.
 fn panel_product(p: &[f64], g: &[f64], out: &mut [f64], n: usize, c: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if c.is_multiple_of(4)
+        && n >= 8
+        && let Some(simd) = pulp::x86::V4::try_new()
+    {
+        simd.vectorize(
+            #[inline(always)]
+            || wide::panel_product(simd, p, &g[..n * c], &mut out[..n * c], n),
+        );
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     if c.is_multiple_of(4)
         && n >= 4
@@ -548,7 +567,7 @@ mod tile {
     }
 
     #[inline(always)]
-    fn store(v: &mut [f64], at: usize, x: __m256d) {
+    pub(super) fn store(v: &mut [f64], at: usize, x: __m256d) {
         let a: [f64; 4] = cast(x);
         v[at..at + 4].copy_from_slice(&a);
     }
@@ -563,7 +582,7 @@ mod tile {
 
     /// `[x0 x1 x2 x3]ᵀ`: lane `t` of result `r` is lane `r` of `x_t`.
     #[inline(always)]
-    fn transpose(simd: V3, x: [__m256d; 4]) -> [__m256d; 4] {
+    pub(super) fn transpose(simd: V3, x: [__m256d; 4]) -> [__m256d; 4] {
         let avx = simd.avx;
         let t0 = avx._mm256_unpacklo_pd(x[0], x[1]);
         let t1 = avx._mm256_unpackhi_pd(x[0], x[1]);
@@ -676,7 +695,7 @@ mod tile {
     /// Rows `i0 .. i0 + 4 V` of `P G` for the 4 columns `g` (each of
     /// length `n`): `acc = 0`, then one FMA per `k = 0, 1, …, n - 1`.
     #[inline(always)]
-    fn panel_rows<const V: usize>(
+    pub(super) fn panel_rows<const V: usize>(
         simd: V3,
         cols: core::slice::ChunksExact<'_, f64>,
         g: &[&[f64]; 4],
@@ -735,10 +754,67 @@ mod tile {
 
 #[cfg(target_arch = "x86_64")]
 impl TileSweep<'_> {
-    /// Runs the sweep; call inside `simd.vectorize` (the target features).
-    /// Returns whether every value stored (every entry of `out`) is finite.
+    /// Runs the sweep in AVX2 tiles; call inside `simd.vectorize` (the
+    /// target features). Returns whether every value stored (every entry
+    /// of `out`) is finite.
     #[inline(always)]
     fn run(self) -> bool {
+        let simd = self.simd;
+        self.run_with(
+            #[inline(always)]
+            |g, cols, right, poison| {
+                let mut i = g.j0 + 4;
+                while i + 8 <= g.n {
+                    tile::below::<2>(simd, g, i, cols, right, poison);
+                    i += 8;
+                }
+                i
+            },
+        )
+    }
+
+    /// As [`TileSweep::run`], the tiles below the diagonal in AVX-512
+    /// registers of 8 rows ([`wide`]): 16 or 8 rows by 4 columns, the
+    /// last 5–7 rows as an 8-row tile ending at row `n - 1`; the rest as
+    /// in [`TileSweep::run`]. Call inside `wide.vectorize`.
+    #[inline(always)]
+    fn run_wide(self, wide: pulp::x86::V4) -> bool {
+        self.run_with(
+            #[inline(always)]
+            |g, cols, right, poison| {
+                let (n, j0) = (g.n, g.j0);
+                let mut i = j0 + 4;
+                while i + 16 <= n {
+                    wide::below::<2>(wide, g, i, cols, right, poison);
+                    i += 16;
+                }
+                if i + 8 <= n {
+                    wide::below::<1>(wide, g, i, cols, right, poison);
+                    i += 8;
+                }
+                if n - i > 4 && n - 8 >= j0 + 4 {
+                    wide::below::<1>(wide, g, n - 8, cols, right, poison);
+                    i = n;
+                }
+                i
+            },
+        )
+    }
+
+    /// The sweep with `full_tiles(group, cols, right, poison)` doing the
+    /// tiles below each group's diagonal tile from row `j0 + 4` on and
+    /// returning the first row it left; here: a 4-row tile, then the last
+    /// 1–3 rows as a 4-row tile ending at `n - 1` or entry by entry.
+    #[inline(always)]
+    fn run_with(
+        self,
+        mut full_tiles: impl FnMut(
+            &tile::Group<'_>,
+            &mut [&mut [f64]; 4],
+            &mut [f64],
+            &mut core::arch::x86_64::__m256d,
+        ) -> usize,
+    ) -> bool {
         let Self { simd, inputs, out } = self;
         let n = inputs.n;
         let mut poison = simd.avx._mm256_setzero_pd();
@@ -760,11 +836,7 @@ impl TileSweep<'_> {
             let (left, right) = out.split_at_mut((j0 + 4) * n);
             let mut cols = tile::four_mut(left, j0 * n, n);
             tile::diagonal(simd, &g, &mut cols, &mut poison);
-            let mut i = j0 + 4;
-            while i + 8 <= n {
-                tile::below::<2>(simd, &g, i, &mut cols, right, &mut poison);
-                i += 8;
-            }
+            let mut i = full_tiles(&g, &mut cols, right, &mut poison);
             if i + 4 <= n {
                 tile::below::<1>(simd, &g, i, &mut cols, right, &mut poison);
                 i += 4;
@@ -787,6 +859,188 @@ impl TileSweep<'_> {
             }
         }
         scalar_poison == 0.0 && tile::all_zero(poison)
+    }
+}
+
+/// The AVX-512 tiles of [`TileSweep::run_wide`] and of the panel product
+/// (the `x86-64-v4` level): the same chain of fused multiply–adds per
+/// entry as [`tile`], in registers of 8 rows instead of 4, so the values
+/// are bit for bit those of [`tile`] and of [`LowerSweep`] (unit tests
+/// `tile_sweep_equals_the_column_sweep`, `panel_product_equals_faer`).
+/// Each rank term costs one load of `A` per 8 rows and one FMA per 8
+/// entries with `B[j, c]` broadcast from memory; the mirror rows are the
+/// two 4-lane halves of each register, transposed by [`tile::transpose`].
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    use core::arch::x86_64::{__m256d, __m512d};
+    use pulp::bytemuck::cast;
+    use pulp::x86::V4;
+
+    use super::tile::{self, Group};
+
+    #[inline(always)]
+    fn load(v: &[f64], at: usize) -> __m512d {
+        let a: [f64; 8] = v[at..at + 8].try_into().expect("8 entries");
+        cast(a)
+    }
+
+    #[inline(always)]
+    fn store(v: &mut [f64], at: usize, x: __m512d) {
+        let a: [f64; 8] = cast(x);
+        v[at..at + 8].copy_from_slice(&a);
+    }
+
+    /// Lanes 0–3 and 4–7 of `x`.
+    #[inline(always)]
+    fn halves(simd: V4, x: __m512d) -> [__m256d; 2] {
+        let f = simd.avx512f;
+        [f._mm512_castpd512_pd256(x), f._mm512_extractf64x4_pd::<1>(x)]
+    }
+
+    /// Entries `(i0 + 8 v + t, j0 + c)`, `v < V`, `t < 8`, `c < 4`, as
+    /// `acc[c][v]`, each by the chain of [`super::sweep_rows`].
+    #[inline(always)]
+    fn compute<const V: usize>(simd: V4, g: &Group<'_>, i0: usize) -> [[__m512d; V]; 4] {
+        let (n, j0, f) = (g.n, g.j0, simd.avx512f);
+        let zero = f._mm512_setzero_pd();
+        let rows = i0..i0 + 8 * V;
+        let (dg, lo, up) = (&g.diag[rows.clone()], &g.sub[rows.clone()], &g.sup[rows]);
+        let (mut d, mut l, mut u) = ([zero; V], [zero; V], [zero; V]);
+        for v in 0..V {
+            d[v] = load(dg, 8 * v);
+            l[v] = load(lo, 8 * v);
+            u[v] = load(up, 8 * v);
+        }
+        let mut acc = [[zero; V]; 4];
+        for (c, accc) in acc.iter_mut().enumerate() {
+            // padded column: W[i, j] at 1 + i, so wc[t] = W[i0 - 1 + t, j]
+            let wc = &g.w[c][i0..i0 + 8 * V + 2];
+            let qc = &g.q[c][i0..i0 + 8 * V];
+            for (v, x) in accc.iter_mut().enumerate() {
+                let (wm, w0, wp) = (load(wc, 8 * v), load(wc, 8 * v + 1), load(wc, 8 * v + 2));
+                let y = f._mm512_fmadd_pd(d[v], w0, load(qc, 8 * v));
+                *x = f._mm512_fmadd_pd(u[v], wp, f._mm512_fmadd_pd(l[v], wm, y));
+            }
+        }
+        for (ac, bc) in g.a.chunks_exact(n).zip(g.b.chunks_exact(n)) {
+            let mut a = [zero; V];
+            let ac = &ac[i0..i0 + 8 * V];
+            for (v, x) in a.iter_mut().enumerate() {
+                *x = load(ac, 8 * v);
+            }
+            let b: &[f64; 4] = bc[j0..j0 + 4].try_into().expect("4 columns");
+            for (accc, &bj) in acc.iter_mut().zip(b) {
+                let bj = f._mm512_set1_pd(bj);
+                for (x, av) in accc.iter_mut().zip(&a) {
+                    *x = f._mm512_fmadd_pd(*av, bj, *x);
+                }
+            }
+        }
+        acc
+    }
+
+    /// As [`tile::below`], `8 V` rows: a tile strictly below the diagonal
+    /// and its mirror rows in `right`.
+    #[inline(always)]
+    pub(super) fn below<const V: usize>(
+        simd: V4,
+        g: &Group<'_>,
+        i0: usize,
+        cols: &mut [&mut [f64]; 4],
+        right: &mut [f64],
+        poison: &mut __m256d,
+    ) {
+        let (n, j0, f, avx) = (g.n, g.j0, simd.avx512f, simd.avx);
+        let acc = compute::<V>(simd, g, i0);
+        let mut p = f._mm512_setzero_pd();
+        for (col, x) in cols.iter_mut().zip(&acc) {
+            let oc = &mut col[i0..i0 + 8 * V];
+            for (v, x) in x.iter().enumerate() {
+                store(oc, 8 * v, *x);
+                p = f._mm512_add_pd(p, f._mm512_sub_pd(*x, *x));
+            }
+        }
+        let [p0, p1] = halves(simd, p);
+        *poison = avx._mm256_add_pd(*poison, avx._mm256_add_pd(p0, p1));
+        let mut rest = &mut right[(i0 - j0 - 4) * n..];
+        let [a0, a1, a2, a3] = &acc;
+        for (((x0, x1), x2), x3) in a0.iter().zip(a1).zip(a2).zip(a3) {
+            // (no closure here: a closure does not inherit the target features)
+            let (h0, h1, h2, h3) = (
+                halves(simd, *x0),
+                halves(simd, *x1),
+                halves(simd, *x2),
+                halves(simd, *x3),
+            );
+            for (((y0, y1), y2), y3) in h0.into_iter().zip(h1).zip(h2).zip(h3) {
+                let rows = tile::transpose(*simd, [y0, y1, y2, y3]);
+                for r in rows {
+                    let (row, tail) = rest.split_at_mut(n);
+                    tile::store(&mut row[j0..j0 + 4], 0, r);
+                    rest = tail;
+                }
+            }
+        }
+    }
+
+    /// As [`tile::panel_rows`], `8 V` rows.
+    #[inline(always)]
+    fn panel_rows<const V: usize>(
+        simd: V4,
+        cols: core::slice::ChunksExact<'_, f64>,
+        g: &[&[f64]; 4],
+        i0: usize,
+        out: &mut [&mut [f64]; 4],
+    ) {
+        let f = simd.avx512f;
+        let zero = f._mm512_setzero_pd();
+        let mut acc = [[zero; V]; 4];
+        let gk = g[0].iter().zip(g[1]).zip(g[2].iter().zip(g[3]));
+        for (pk, ((g0, g1), (g2, g3))) in cols.zip(gk) {
+            let pk = &pk[i0..i0 + 8 * V];
+            let mut a = [zero; V];
+            for (v, x) in a.iter_mut().enumerate() {
+                *x = load(pk, 8 * v);
+            }
+            for (accc, &gj) in acc.iter_mut().zip(&[*g0, *g1, *g2, *g3]) {
+                let gj = f._mm512_set1_pd(gj);
+                for (x, av) in accc.iter_mut().zip(&a) {
+                    *x = f._mm512_fmadd_pd(*av, gj, *x);
+                }
+            }
+        }
+        for (col, x) in out.iter_mut().zip(&acc) {
+            let oc = &mut col[i0..i0 + 8 * V];
+            for (v, x) in x.iter().enumerate() {
+                store(oc, 8 * v, *x);
+            }
+        }
+    }
+
+    /// As [`tile::panel_product`] (`n ≥ 8`), in tiles of 16 or 8 rows, the
+    /// last 5–7 rows as an 8-row tile ending at row `n - 1`, 1–4 rows by
+    /// [`tile::panel_rows`].
+    #[inline(always)]
+    pub(super) fn panel_product(simd: V4, p: &[f64], g: &[f64], out: &mut [f64], n: usize) {
+        let cols = p[..n * n].chunks_exact(n);
+        for (gc, oc) in g.chunks_exact(4 * n).zip(out.chunks_exact_mut(4 * n)) {
+            let g4 = tile::four(gc, 0, n);
+            let mut o4 = tile::four_mut(oc, 0, n);
+            let mut i = 0;
+            while i + 16 <= n {
+                panel_rows::<2>(simd, cols.clone(), &g4, i, &mut o4);
+                i += 16;
+            }
+            if i + 8 <= n {
+                panel_rows::<1>(simd, cols.clone(), &g4, i, &mut o4);
+                i += 8;
+            }
+            if n - i > 4 {
+                panel_rows::<1>(simd, cols.clone(), &g4, n - 8, &mut o4);
+            } else if i < n {
+                tile::panel_rows::<1>(*simd, cols.clone(), &g4, n - 4, &mut o4);
+            }
+        }
     }
 }
 
@@ -1358,6 +1612,38 @@ mod tests {
         assert_eq!(got, got.transpose(), "exactly symmetric");
     }
 
+    /// The tiled sweeps this CPU can run, by name: AVX2 ([`TileSweep::run`])
+    /// and AVX-512 ([`TileSweep::run_wide`]). Empty without AVX2/FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::type_complexity)]
+    fn tiled_sweeps() -> Vec<(&'static str, Box<dyn Fn(SweepInputs<'_>, &mut [f64]) -> bool>)> {
+        let mut out: Vec<(&'static str, Box<dyn Fn(SweepInputs<'_>, &mut [f64]) -> bool>)> = Vec::new();
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            out.push((
+                "avx2",
+                Box::new(move |inputs, out| simd.vectorize(|| TileSweep { simd, inputs, out }.run())),
+            ));
+        }
+        if let Some(wide) = pulp::x86::V4::try_new() {
+            out.push((
+                "avx512",
+                Box::new(move |inputs, out| {
+                    wide.vectorize(|| {
+                        TileSweep {
+                            simd: *wide,
+                            inputs,
+                            out,
+                        }
+                        .run_wide(wide)
+                    })
+                }),
+            ));
+        } else {
+            eprintln!("no AVX-512: the wide tiles are not tested here");
+        }
+        out
+    }
+
     /// The tiled sweep (AVX2 and FMA) against the column sweep, for every
     /// remainder `n mod 4`, the sizes where the last group has fewer than 4
     /// rows below its diagonal tile, and 0, 3 and 16 rank terms: equal bit
@@ -1366,11 +1652,12 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn tile_sweep_equals_the_column_sweep() {
-        let Some(simd) = pulp::x86::V3::try_new() else {
+        let sweeps = tiled_sweeps();
+        if sweeps.is_empty() {
             eprintln!("no AVX2/FMA: the tiled sweep is not used here");
             return;
-        };
-        for n in (1..=17).chain([24, 31, 74]) {
+        }
+        for n in (1..=17).chain([20, 21, 24, 27, 28, 31, 74]) {
             for k in [0usize, 3, 16] {
                 let diag: Vec<f64> = (0..n).map(|i| v(i, 0, 0.1)).collect();
                 let sub: Vec<f64> = (0..n).map(|i| if i % 3 == 1 { v(i, 1, 0.2) } else { 0.0 }).collect();
@@ -1400,21 +1687,17 @@ mod tests {
                     inputs: inputs(),
                     out: &mut want,
                 });
-                let mut got = vec![f64::NAN; n * n];
-                simd.vectorize(|| {
-                    TileSweep {
-                        simd,
-                        inputs: inputs(),
-                        out: &mut got,
-                    }
-                    .run()
-                });
                 assert!(
                     want.iter().all(|x| x.is_finite()),
                     "n {n}, k {k}: column sweep wrote every entry"
                 );
-                for (x, (g, w)) in got.iter().zip(&want).enumerate() {
-                    assert_eq!(g.to_bits(), w.to_bits(), "n {n}, k {k}, entry ({}, {})", x % n, x / n);
+                for (name, sweep) in &sweeps {
+                    let mut got = vec![f64::NAN; n * n];
+                    assert!(sweep(inputs(), &mut got), "{name}, n {n}, k {k}: reported finite");
+                    for (x, (g, w)) in got.iter().zip(&want).enumerate() {
+                        let (i, j) = (x % n, x / n);
+                        assert_eq!(g.to_bits(), w.to_bits(), "{name}, n {n}, k {k}, entry ({i}, {j})");
+                    }
                 }
             }
         }
@@ -1428,12 +1711,15 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn tile_sweep_reports_finiteness_exactly() {
-        let Some(simd) = pulp::x86::V3::try_new() else {
+        let sweeps = tiled_sweeps();
+        if sweeps.is_empty() {
             eprintln!("no AVX2/FMA: the tiled sweep is not used here");
             return;
-        };
+        }
         let (mut non_finite, mut finite) = (0usize, 0usize);
-        for n in [1usize, 3, 5, 6, 7, 9] {
+        // 1-9: every remainder mod 4 in AVX2 tiles; 13, 19, 22: AVX-512 tiles
+        // of 8 and 16 rows and the 8-row tile ending at n - 1
+        for n in [1usize, 3, 5, 6, 7, 9, 13, 19, 22] {
             let k = 2;
             let ld = n + 2;
             let diag: Vec<f64> = (0..n).map(|i| v(i, 0, 0.1)).collect();
@@ -1459,7 +1745,7 @@ mod tests {
                         2 => a[at] = bad,
                         _ => b[at] = bad,
                     }
-                    let inputs = SweepInputs {
+                    let inputs = || SweepInputs {
                         diag: &diag,
                         sub: &sub,
                         sup: &sup,
@@ -1469,21 +1755,16 @@ mod tests {
                         b: &b,
                         n,
                     };
-                    let mut out = vec![0.0; n * n];
-                    let reported = simd.vectorize(|| {
-                        TileSweep {
-                            simd,
-                            inputs,
-                            out: &mut out,
+                    for (name, sweep) in &sweeps {
+                        let mut out = vec![0.0; n * n];
+                        let reported = sweep(inputs(), &mut out);
+                        let scanned = out.iter().all(|x| x.is_finite());
+                        assert_eq!(reported, scanned, "{name}, n {n}, operand {which}, entry {at}");
+                        if scanned {
+                            finite += 1;
+                        } else {
+                            non_finite += 1;
                         }
-                        .run()
-                    });
-                    let scanned = out.iter().all(|x| x.is_finite());
-                    assert_eq!(reported, scanned, "n {n}, operand {which}, entry {at}");
-                    if scanned {
-                        finite += 1;
-                    } else {
-                        non_finite += 1;
                     }
                 }
             }
@@ -1499,7 +1780,7 @@ mod tests {
     /// and the smallest `n`.
     #[test]
     fn panel_product_equals_faer() {
-        for n in [4usize, 5, 6, 7, 8, 9, 13, 24, 74] {
+        for n in [4usize, 5, 6, 7, 8, 9, 12, 13, 15, 16, 20, 24, 29, 74] {
             for c in [4usize, 8] {
                 let p: Vec<f64> = (0..n * n).map(|x| v(x % n, x / n, 0.2)).collect();
                 let g: Vec<f64> = (0..n * c).map(|x| v(x % n, x / n, 0.8)).collect();
@@ -1512,10 +1793,29 @@ mod tests {
                     1.0,
                     Par::Seq,
                 );
+                let mut paths: Vec<(&str, Vec<f64>)> = Vec::new();
                 let mut got = vec![f64::NAN; n * c];
                 panel_product(&p, &g, &mut got, n, c);
-                for (x, (a, b)) in got.iter().zip(&want).enumerate() {
-                    assert_eq!(a.to_bits(), b.to_bits(), "n {n}, c {c}, entry ({}, {})", x % n, x / n);
+                paths.push(("dispatched", got));
+                #[cfg(target_arch = "x86_64")]
+                if let Some(simd) = pulp::x86::V3::try_new() {
+                    let mut got = vec![f64::NAN; n * c];
+                    simd.vectorize(|| tile::panel_product(simd, &p, &g, &mut got, n));
+                    paths.push(("avx2", got));
+                }
+                #[cfg(target_arch = "x86_64")]
+                if let Some(simd) = pulp::x86::V4::try_new()
+                    && n >= 8
+                {
+                    let mut got = vec![f64::NAN; n * c];
+                    simd.vectorize(|| wide::panel_product(simd, &p, &g, &mut got, n));
+                    paths.push(("avx512", got));
+                }
+                for (name, got) in &paths {
+                    for (x, (a, b)) in got.iter().zip(&want).enumerate() {
+                        let (i, j) = (x % n, x / n);
+                        assert_eq!(a.to_bits(), b.to_bits(), "{name}, n {n}, c {c}, entry ({i}, {j})");
+                    }
                 }
             }
         }
