@@ -45,7 +45,8 @@ for g in truth_paper_5s_10us truth_runups_2_threads estimator_step ekf_step lu_s
 done
 run cargo bench -p rotor-model --bench truth -- 'truth_paper_5s_10us|truth_runups_2_threads' 2>&1 | tee "$OUT/bench_truth.txt" | grep -E '^[a-z].*time:|time:' || true
 run cargo bench -p ekf --bench estimator -- estimator_step 2>&1 | tee "$OUT/bench_estimator.txt" | grep -E 'time:' || true
-EKF_STEP_PNG="$ROOT/docs/ekf_step_vs_mesh.png" run cargo bench -p ekf --bench step 2>&1 | tee "$OUT/bench_step.txt" | grep -E 'time:|wrote' || true
+rm -f "$OUT/ekf_step_notes.txt"
+EKF_STEP_NOTES="$ROOT/$OUT/ekf_step_notes.txt" EKF_STEP_PNG="$ROOT/docs/ekf_step_vs_mesh.png" run cargo bench -p ekf --bench step 2>&1 | tee "$OUT/bench_step.txt" | grep -E 'time:|wrote|not timed' || true
 run cargo bench -p fmu-export --bench fmi_overhead 2>&1 | tee "$OUT/bench_fmi.txt" | grep -E 'time:' || true
 run cargo bench -p cosim-harness --bench scenario 2>&1 | tee "$OUT/bench_scenario.txt" | grep -E 'time:' || true
 

@@ -17,6 +17,8 @@
 //! back from criterion's `estimates.json` files. With `EKF_STEP_PNG=path`
 //! the medians are also drawn as a log–log PNG of step time against the
 //! number of elements, one line per back end (`docs/performance.md`).
+//! With `EKF_STEP_NOTES=path`, a modal filter that diverges before its
+//! bench (see `bench_modal`) is reported in that file, one line each.
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -34,6 +36,9 @@ use nalgebra::{DMatrix, DVector};
 
 const GROUP: &str = "ekf_step";
 const ELEMENTS: [usize; 5] = [8, 16, 32, 64, 128];
+/// Steps the modal filter runs untimed before its bench (see `bench_modal`):
+/// about as many as the bench's warm-up and samples take at 128 elements.
+const PRECHECK_STEPS: usize = 600;
 const BACKENDS: [&str; 6] = [
     "dense-nalgebra",
     "dense-faer",
@@ -205,7 +210,32 @@ fn bench_modal(
         return;
     };
     let mut filter = Ekf::new(process, measurement, setup, ModalBackend::default()).expect("valid modal problem");
-    let mut k = 0usize;
+    // The modal filter at the finest mesh is at the edge of its numerics
+    // (cond(T) ≈ 630 and 301-state blocks against R = 1e-12 m²): whether it
+    // stays positive definite depends on the rounding of the CPU's SIMD
+    // path. Run it first, outside the timing, for about as many steps as
+    // the bench takes; if it diverges there, say so (stderr and
+    // `EKF_STEP_NOTES`) and leave the id out instead of aborting the group.
+    for k in 0..PRECHECK_STEPS {
+        let status = filter.step(&zs[k % zs.len()]).expect("valid step");
+        if !matches!(status, StepStatus::Updated { .. }) {
+            let note = format!("{id} {elements} diverged at step {}: {status:?}", k + 1);
+            eprintln!("ekf_step/{id}/{elements} not timed: {note}");
+            if let Some(path) = std::env::var_os("EKF_STEP_NOTES") {
+                use std::io::Write;
+                let written = std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&path)
+                    .and_then(|mut f| writeln!(f, "{note}"));
+                if let Err(e) = written {
+                    eprintln!("could not append to EKF_STEP_NOTES={}: {e}", Path::new(&path).display());
+                }
+            }
+            return;
+        }
+    }
+    let mut k = PRECHECK_STEPS;
     group.bench_with_input(BenchmarkId::new(id, elements), &elements, |b, _| {
         b.iter(|| {
             let status = filter.step(&zs[k % zs.len()]).expect("valid step");

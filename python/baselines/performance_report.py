@@ -530,12 +530,32 @@ def main():
     w("|---:|---:|" + "---:|" * (2 * len(bes) - 1))
     sizes = (8, 16, 32, 64, 128)
     table = {b: [median_s(crit, "ekf_step", b, str(e)) for e in sizes] for b in bes}
+    # filters that diverged before their bench (ekf/benches/step.rs, EKF_STEP_NOTES):
+    # "<id> <elements> diverged at step <k>: <status>"
+    diverged = {}
+    notes_file = out / "ekf_step_notes.txt"
+    if notes_file.exists():
+        for line in notes_file.read_text().splitlines():
+            parts = line.split(" ", 2)
+            if len(parts) == 3 and parts[1].isdigit():
+                diverged[(parts[0], int(parts[1]))] = parts[2]
+                if parts[0] not in bes:
+                    bes.append(parts[0])
+                    table[parts[0]] = [median_s(crit, "ekf_step", parts[0], str(e)) for e in sizes]
+
+    def cell(b, k):
+        t = table[b][k]
+        return "diverged" if t is None and (b, sizes[k]) in diverged else fmt(t)
+
     for k, e in enumerate(sizes):
-        ts = [table[b][k] for b in bes]
         df = table.get("dense-faer", [None] * 5)[k]
-        w(f"| {e} | {8 * (e + 1) + 2} | " + " | ".join(fmt(t) for t in ts) + " | "
+        w(f"| {e} | {8 * (e + 1) + 2} | " + " | ".join(cell(b, k) for b in bes) + " | "
           + " | ".join(ratio(df, table[b][k]) for b in bes if b != "dense-faer") + " |")
     w("")
+    for (b, e), what in sorted(diverged.items()):
+        w(f"Not timed: `{b}` at {e} elements {what} of the untimed run before its bench "
+          "(the filter lost positive definiteness; see the notes below the table).")
+        w("")
     cross = []
     for i, a_ in enumerate(bes):
         for b_ in bes[i + 1:]:
@@ -556,7 +576,8 @@ def main():
             cand = [(df[k] / table[b][k], b) for b in structured if table[b][k] and df[k]]
             if cand:
                 r, b = max(cand)
-                GOALS.append((f"structured/modal back end ≥ {need}× dense faer at {e} elements", f"{b}: {r:.1f}×", r >= need))
+                lost = "".join(f" ({d} diverged)" for d in structured if (d, e) in diverged)
+                GOALS.append((f"structured/modal back end ≥ {need}× dense faer at {e} elements", f"{b}: {r:.1f}×{lost}", r >= need))
     for sp in (b for b in bes if b.startswith("sparse")):
         if df and table[sp][4] and df[4]:
             r = df[4] / table[sp][4]
