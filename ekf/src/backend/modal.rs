@@ -1047,6 +1047,13 @@ mod wide {
 /// `W ← P Λᵀ` into the padded layout of [`LowerSweep`] (leading dimension
 /// `n + 2`, pad rows untouched): the columns of blocks of size ≤ 2 here
 /// (one or two columns of `P` each), those of larger blocks by the caller.
+///
+/// Only the rows the sweeps read are written: column `j` from row
+/// `4 ⌊s / 4⌋ - 1` on (`s` the first column of its block), since the
+/// sweep of column `j` reads rows `j - 1 …` and [`TileSweep`]'s diagonal
+/// tile of the group `j0 = 4 ⌊j / 4⌋ …` reads rows `j0 - 1 …` (its lanes
+/// above the diagonal are discarded). The rows above are left as they are:
+/// they are never read into a stored value.
 struct RightTranspose<'a> {
     diag: &'a [f64],
     sub: &'a [f64],
@@ -1074,21 +1081,23 @@ impl pulp::WithSimd for RightTranspose<'_> {
         let ld = n + 2;
         for (s, b) in blocks {
             let s = *s;
+            // the first row read (see the type's docs)
+            let r0 = (s / 4 * 4).saturating_sub(1);
             match b.nrows() {
                 1 => {
                     let a = diag[s];
-                    let x = &p[s * n..(s + 1) * n];
-                    for (o, &v) in w[s * ld + 1..s * ld + 1 + n].iter_mut().zip(x) {
+                    let x = &p[s * n + r0..(s + 1) * n];
+                    for (o, &v) in w[s * ld + 1 + r0..s * ld + 1 + n].iter_mut().zip(x) {
                         *o = a * v;
                     }
                 }
                 2 => {
                     // W[:, s] = Λ00 P[:, s] + Λ01 P[:, s+1]; W[:, s+1] = Λ10 P[:, s] + Λ11 P[:, s+1]
                     let (a00, a01, a10, a11) = (diag[s], sup[s], sub[s + 1], diag[s + 1]);
-                    let x0 = &p[s * n..(s + 1) * n];
-                    let x1 = &p[(s + 1) * n..(s + 2) * n];
+                    let x0 = &p[s * n + r0..(s + 1) * n];
+                    let x1 = &p[(s + 1) * n + r0..(s + 2) * n];
                     let (o0, o1) = w[s * ld..(s + 2) * ld].split_at_mut(ld);
-                    let it = o0[1..=n].iter_mut().zip(o1[1..=n].iter_mut()).zip(x0).zip(x1);
+                    let it = o0[1 + r0..=n].iter_mut().zip(o1[1 + r0..=n].iter_mut()).zip(x0).zip(x1);
                     for (((y0, y1), &u), &v) in it {
                         *y0 = a00 * u + a01 * v;
                         *y1 = a10 * u + a11 * v;
@@ -1192,7 +1201,10 @@ impl FusedConstants {
                 .enumerate()
                 .all(|(i, d)| q.as_slice()[i * (n + 1)] == *d)
             && self.h.shape() == h.shape()
-            && self.h.as_slice() == h.as_slice()
+            // bitwise (one memcmp; stricter than `==` only for ±0 and NaN,
+            // which at worst remakes the constants)
+            && pulp::bytemuck::cast_slice::<f64, u64>(self.h.as_slice())
+                == pulp::bytemuck::cast_slice::<f64, u64>(h.as_slice())
     }
 
     fn new(base: &BlockDiagonalMatrix, q: &DMatrix<f64>, h: &DMatrix<f64>) -> Self {
