@@ -1622,6 +1622,24 @@ mod tests {
         let err = (&got - &want).amax() / want.amax();
         assert!(err <= 1e-14, "relative difference {err:e}");
         assert_eq!(got, got.transpose(), "exactly symmetric");
+        // W is written only on the rows the sweeps read: with NaN in every
+        // other entry of its buffer (the pad rows stay 0) the result is the
+        // same, bit for bit
+        let ld = n + 2;
+        modal.h = (0..ld * n)
+            .map(|x| if x % ld == 0 || x % ld == ld - 1 { 0.0 } else { f64::NAN })
+            .collect();
+        let mut poisoned = DMatrix::zeros(n, n);
+        modal.predict_covariance(&p, f, &q, &mut poisoned);
+        for (x, (a, b)) in poisoned.iter().zip(got.iter()).enumerate() {
+            assert_eq!(
+                a.to_bits(),
+                b.to_bits(),
+                "entry ({}, {}) with unread rows of W = NaN",
+                x % n,
+                x / n
+            );
+        }
     }
 
     /// The tiled sweeps this CPU can run, by name: AVX2 ([`TileSweep::run`])
