@@ -115,17 +115,24 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
 (instruction counts from the callgrind table above, AVX2 code paths):
 
 - EKF `paper` step (fastest: `modal`). Sessions 4 and 5 took it from 296k to about 136k
-  instructions, session 6 to 117k (bit for bit; see the profile notes). Sessions 4–5: the fused predict + update (one sweep), then in session 5 the sweep in
-  4-column register tiles (74k → 36k, bit for bit the column sweep), `P·G` and `P·R` by a
-  register-tile panel product (bit for bit faer's at these sizes) and the cheaper process
-  model (15k → 9k). What is left per step: the sweep ≈ 36k (its rank loop ≈ 12k, near the
-  floor of this formulation), `W = PΛᵀ` ≈ 8k, the larger-block faer products ≈ 7–10k, `P·G`
-  ≈ 14k, `S` ≈ 3.5k (session 6 folded the finiteness check of P, ≈ 5k, into the sweep
-  and stopped zeroing the Jacobian buffers, ≈ 6k). In session 8's three runs
-  (2026-12-24) the step took 11.6–12.7 µs against filterpy's 164–165 µs (13–14×; in
-  the second run filterpy's only round took 360 µs and reruns minutes later 171–183 µs,
-  which is why each baseline now runs twice): the 20× goal needs the step about 1.5×
-  faster again. The modal filter is opt-in
+  instructions, session 6 to 117k (bit for bit; see the profile notes). Sessions 4–5: the
+  fused predict + update (one sweep), then in session 5 the sweep in 4-column register
+  tiles (74k → 36k, bit for bit the column sweep), `P·G` and `P·R` by a register-tile panel
+  product (bit for bit faer's at these sizes) and the cheaper process model (15k → 9k).
+  What is left per step (AVX2 path): the sweep ≈ 36k (its rank loop ≈ 12k), `W = PΛᵀ` ≈ 8k
+  (about half since session 10), the larger-block faer products ≈ 7–10k, `P·G` ≈ 14k, `S`
+  ≈ 3.5k. Session 10 ran on a Zen 5 EPYC with AVX-512, where the baselines are about twice
+  as fast as on sessions 5–9's AVX2 EPYC (filterpy 92–95 µs against 164–174 µs): the
+  sweep's tiles and the panel products now use 8-row AVX-512 registers there, bit for
+  bit, and the step went from 6.39 µs (session 9's code on this machine) to about 6.0–6.3
+  µs, 15× filterpy; the 20× goal needs about 4.6 µs here. There are no hardware counters
+  in this VM and valgrind runs only the AVX2 code, so the rate is an estimate: session 9's
+  code (its own kernels AVX2 only) did its 117k instructions in 6.39 µs, about 18 per ns,
+  which suggests the step is not waiting on memory and what is left is the amount of
+  work. Tried and dropped in session 10: plain loops instead of the four tiny
+  faer products of the rank terms (`Rᵀ Y`, `Z`, `H [L | Z]`, `U +=`): four extra faer
+  calls cost about 0.1 µs each back to back, but replacing them gained nothing measurable
+  (1 %, within the noise) and would have changed the bits. The modal filter is opt-in
   (`coordinates = "modal"`), not the default: it agrees with the physical filter to 1.1e-7
   relative in the state along the paper run into contact (test
   `ekf/tests/modal_equivalence.rs`, asserted 1e-6), not to 1e-12, because the per-block
@@ -138,7 +145,10 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   against the paper step's 9–10, its extra work being long vectorised loops. Its largest items now are the back end's low-rank set-up
   `Y = P R`, `Rᵀ Y`, `Z` (≈ 140k, fixed by the rank-20 compressed factor), the sweep with 48
   rank terms (≈ 118k) and the 20 sub-steps' propagation (≈ 114k).
-- Truth ≥ 50× numpy and ≥ 20 run-ups/s. Modal (the default) takes 1,292 instructions per
+- Truth ≥ 50× numpy and ≥ 20 run-ups/s: both met on session 10's Zen 5 machine (AVX-512,
+  where the Modal kernels' 8-row chunks fill one register; run-ups 36–40 per second, the
+  truth 53–56× numpy), and on sessions 8–9's AVX2 EPYC 50× was met by 6.6 % and 20
+  run-ups/s was not (17.0). Modal (the default) takes 1,292 instructions per
   sub-step since session 9 (1,502 in session 8, 2,447 at the start of session 6, 3,352 at
   the start of session 5; out of contact the linear step with its probes ≈ 800, the rest
   ≈ 460: Hermite coefficients ≈ 50, the unbalance loop and formula ≈ 120, the contact loop
@@ -170,6 +180,17 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   contact Jacobian dominates). Wall times several times the CPU time seen earlier were
   machine load. The built-in scenarios stay in physical coordinates: modal ones would be
   several times faster but move the results by about 1e-8 relative.
+- Mesh sweep at 128 elements, modal: on session 10's AVX-512 machine the modal filter
+  diverges at step 5 (S not positive definite, pivot 3, −1.98e-11), before its bench;
+  the bench reports that instead of a time (on sessions 5–9's AVX2 machine it ran, 14×
+  dense faer). Found in session 10, not fixed: the same modal problem runs 600 steps with
+  `DenseFaer`, and with `ModalBackend` when predict and update are called separately; it is
+  the fused step that breaks. There `U = P⁻ Hᵀ` comes from the old P by the expanded
+  formula `Λ (P (Λᵀ Hᵀ)) + …`, while the sweep forms `P⁻` as `Λ (P Λᵀ) + …`: with the
+  non-normal 301-state blocks the two associations differ by far more than R in the
+  measured directions (S/R ≈ 1e10 in the paper problem), and `P⁺ = P⁻ − U S⁻¹ Uᵀ` loses
+  definiteness. The lead for a fix: compute U from the same W = P Λᵀ as the sweep (full
+  rows of W, so the row restriction of session 10 would have to go for those columns).
 - Mesh sweep: the 301-state block at 128 elements (above). A basis built from M, K, D
   (undamped modes, each mode's slow and fast root kept together as one 2 × 2 block) would
   see the structure `block_diagonalize(A)` cannot; not tried.
@@ -178,9 +199,25 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
 - The machine is shared: read the ratios of one run, not the absolute times. The block
   grouping of `block_diagonalize` depends on the rounding of faer's eigenvectors, which
   depends on the SIMD instructions faer finds at run time (paper rotor: blocks 9 + 10,
-  cond(T) 137, on an Intel Xeon with AVX-512; 3 + 5 + 10, cond(T) 223, on an AMD EPYC with
-  AVX2), so instruction counts and times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 9 (truth, Modal, bit for bit: the digest of `truth_profile modal 5.0` stays
+  cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
+  3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
+  times are comparable only on one kind of CPU."""
+PROFILE_NOTES = """Session 10 ran on an AMD EPYC of family 26 (Zen 5) with AVX-512; sessions 5–9 had an
+AVX2 EPYC. Valgrind reports no AVX-512, so the callgrind counts here are of the AVX2 code
+and unchanged; the times are this machine's. EKF, modal back end, bit for bit
+(`ekf/examples/process_digest` prints the digests of session 9's code in all four
+configurations): the sweep's tiles below each diagonal tile (16 or 8 rows by 4 columns,
+the last 5–7 rows as an 8-row tile ending at row n − 1, the mirror rows transposed from
+the two 4-lane halves of each register) and the panel products `P G`, `P R` in AVX-512
+registers where the CPU has them (the same FMA chain per entry; the unit tests run every
+tiled path the CPU has); `W = P Λᵀ` written only on the rows the sweeps read (unit test
+with NaN in the rest of its buffer); the cached `Λᵀ Hᵀ` checked against H by one memcmp.
+The step went from 6.39 µs to about 6.0 µs (criterion, same machine, different runs;
+interleaved runs of the profile example gave 6.25–6.37 against 6.38–7.04 µs). The
+`ekf_step` bench now runs the modal filter 600 steps untimed before timing it and reports
+a divergence instead of aborting the group (see "What is left").
+
+Session 9 (truth, Modal, bit for bit: the digest of `truth_profile modal 5.0` stays
 6831f200c278f227): out of contact 1,464 → 1,260 instructions per sub-step ((0.5 s run −
 0.3 s run) / 20,000), 1,502 → 1,292 by the table's (0.8 s − 0.4 s) / 40,000. The probes'
 fixed-length dot product had been compiled to 2-lane registers (the `black_box` that the
@@ -554,7 +591,7 @@ def main():
     w("")
     for (b, e), what in sorted(diverged.items()):
         w(f"Not timed: `{b}` at {e} elements {what} of the untimed run before its bench "
-          "(the filter lost positive definiteness; see the notes below the table).")
+          "(the filter lost positive definiteness; see \"What is left\" at the end).")
         w("")
     cross = []
     for i, a_ in enumerate(bes):
