@@ -185,12 +185,15 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   the bench reports that instead of a time (on sessions 5–9's AVX2 machine it ran, 14×
   dense faer). Found in session 10, not fixed: the same modal problem runs 600 steps with
   `DenseFaer`, and with `ModalBackend` when predict and update are called separately; it is
-  the fused step that breaks. There `U = P⁻ Hᵀ` comes from the old P by the expanded
-  formula `Λ (P (Λᵀ Hᵀ)) + …`, while the sweep forms `P⁻` as `Λ (P Λᵀ) + …`: with the
-  non-normal 301-state blocks the two associations differ by far more than R in the
-  measured directions (S/R ≈ 1e10 in the paper problem), and `P⁺ = P⁻ − U S⁻¹ Uᵀ` loses
-  definiteness. The lead for a fix: compute U from the same W = P Λᵀ as the sweep (full
-  rows of W, so the row restriction of session 10 would have to go for those columns).
+  the fused step that breaks. The filter converges within the first steps (the largest
+  diagonal of `H Λ (P G)` falls from 6e-9 to 3e-12 by step 5). At step 5 the fused
+  result is refused by one of its checks and the filter falls back to the separate path
+  as designed; that path's S, from the P⁻ its sweep forms out of the fused P⁺ of step 4,
+  has a pivot of −2e-11, so the fused P⁺ is indefinite in a measured direction by more
+  than the measured variance itself. Not found: which rounding does it. One candidate
+  checked and ruled out: `H (Λ (P G))` and `(Λᵀ Hᵀ)ᵀ (P G)`, the two associations of the
+  prior term, differ by 1e-21 or less at every step. Next to check: the rows of the two
+  301-state blocks in the sweep (`Λ_I W[I, :]`) against the same rows of U.
 - Mesh sweep: the 301-state block at 128 elements (above). A basis built from M, K, D
   (undamped modes, each mode's slow and fast root kept together as one 2 × 2 block) would
   see the structure `block_diagonalize(A)` cannot; not tried.
