@@ -190,10 +190,15 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   result is refused by one of its checks and the filter falls back to the separate path
   as designed; that path's S, from the P⁻ its sweep forms out of the fused P⁺ of step 4,
   has a pivot of −2e-11, so the fused P⁺ is indefinite in a measured direction by more
-  than the measured variance itself. Not found: which rounding does it. One candidate
-  checked and ruled out: `H (Λ (P G))` and `(Λᵀ Hᵀ)ᵀ (P G)`, the two associations of the
-  prior term, differ by 1e-21 or less at every step. Next to check: the rows of the two
-  301-state blocks in the sweep (`Λ_I W[I, :]`) against the same rows of U.
+  than the measured variance itself. Two candidates checked and ruled out: `H (Λ (P G))`
+  and `(Λᵀ Hᵀ)ᵀ (P G)`, the two associations of the prior term, differ by 1e-21 or less
+  at every step; and the fused U agrees with the P⁻ that the predict sweep forms, `H U`
+  against `H P⁻ Hᵀ`, to 1.4e-18 or less (against entries of 4e-12 to 6e-9), so U is
+  consistent. What is left is the update's own cancellation in modal coordinates
+  (unconfirmed): each entry of P⁺ is a difference of terms about cond(T)² ≈ 4e5 times
+  larger than what `H P⁺ Hᵀ` keeps, so its rounding can exceed the measured variance, and
+  whether it does depends on the rounding of the CPU's SIMD path. A square-root or
+  otherwise PSD-preserving update would remove that; not attempted.
 - Mesh sweep: the 301-state block at 128 elements (above). A basis built from M, K, D
   (undamped modes, each mode's slow and fast root kept together as one 2 × 2 block) would
   see the structure `block_diagonalize(A)` cannot; not tried.
