@@ -132,7 +132,10 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   work. Tried and dropped in session 10: plain loops instead of the four tiny
   faer products of the rank terms (`Rᵀ Y`, `Z`, `H [L | Z]`, `U +=`): four extra faer
   calls cost about 0.1 µs each back to back, but replacing them gained nothing measurable
-  (1 %, within the noise) and would have changed the bits. The modal filter is opt-in
+  (1 %, within the noise) and would have changed the bits; and `Y = P R` (2 columns, a
+  faer call) as the register-tile panel product on R padded to 4 zero columns, which is
+  bit for bit but was slower (interleaved runs: 7.05–7.61 against 6.94–7.22 µs). The
+  modal filter is opt-in
   (`coordinates = "modal"`), not the default: it agrees with the physical filter to 1.1e-7
   relative in the state along the paper run into contact (test
   `ekf/tests/modal_equivalence.rs`, asserted 1e-6), not to 1e-12, because the per-block
