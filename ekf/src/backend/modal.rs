@@ -596,42 +596,82 @@ mod tile {
         ]
     }
 
-    /// Entries `(i0 + 4 v + t, j0 + c)`, `v < V`, `t < 4`, `c < 4`, as
-    /// `acc[c][v]`, each by the chain of [`super::sweep_rows`].
+    /// A register of [`Reg::LANES`] rows of `f64` and the instruction set
+    /// that holds it: `V3` (AVX2, 4 lanes) and `V4` (AVX-512, 8 lanes), so
+    /// that the tile kernels are written once for both widths.
+    pub(super) trait Reg: Copy {
+        const LANES: usize;
+        type V: Copy;
+        fn zero(self) -> Self::V;
+        fn splat(self, x: f64) -> Self::V;
+        fn load(self, v: &[f64], at: usize) -> Self::V;
+        fn store(self, v: &mut [f64], at: usize, x: Self::V);
+        /// `a b + c`, rounded once.
+        fn fmadd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+    }
+
+    impl Reg for V3 {
+        const LANES: usize = 4;
+        type V = __m256d;
+        #[inline(always)]
+        fn zero(self) -> __m256d {
+            self.avx._mm256_setzero_pd()
+        }
+        #[inline(always)]
+        fn splat(self, x: f64) -> __m256d {
+            self.avx._mm256_set1_pd(x)
+        }
+        #[inline(always)]
+        fn load(self, v: &[f64], at: usize) -> __m256d {
+            load(v, at)
+        }
+        #[inline(always)]
+        fn store(self, v: &mut [f64], at: usize, x: __m256d) {
+            store(v, at, x)
+        }
+        #[inline(always)]
+        fn fmadd(self, a: __m256d, b: __m256d, c: __m256d) -> __m256d {
+            self.fma._mm256_fmadd_pd(a, b, c)
+        }
+    }
+
+    /// Entries `(i0 + L v + t, j0 + c)`, `v < V`, `t < L = R::LANES`,
+    /// `c < 4`, as `acc[c][v]`, each by the chain of [`super::sweep_rows`].
     #[inline(always)]
-    fn compute<const V: usize>(simd: V3, g: &Group<'_>, i0: usize) -> [[__m256d; V]; 4] {
-        let (n, j0, fma, avx) = (g.n, g.j0, simd.fma, simd.avx);
-        let zero = avx._mm256_setzero_pd();
-        let rows = i0..i0 + 4 * V;
+    pub(super) fn compute<R: Reg, const V: usize>(r: R, g: &Group<'_>, i0: usize) -> [[R::V; V]; 4] {
+        let (n, j0, lanes) = (g.n, g.j0, R::LANES);
+        let zero = r.zero();
+        let rows = i0..i0 + lanes * V;
         let (dg, lo, up) = (&g.diag[rows.clone()], &g.sub[rows.clone()], &g.sup[rows]);
         let (mut d, mut l, mut u) = ([zero; V], [zero; V], [zero; V]);
         for v in 0..V {
-            d[v] = load(dg, 4 * v);
-            l[v] = load(lo, 4 * v);
-            u[v] = load(up, 4 * v);
+            d[v] = r.load(dg, lanes * v);
+            l[v] = r.load(lo, lanes * v);
+            u[v] = r.load(up, lanes * v);
         }
         let mut acc = [[zero; V]; 4];
         for (c, accc) in acc.iter_mut().enumerate() {
             // padded column: W[i, j] at 1 + i, so wc[t] = W[i0 - 1 + t, j]
-            let wc = &g.w[c][i0..i0 + 4 * V + 2];
-            let qc = &g.q[c][i0..i0 + 4 * V];
+            let wc = &g.w[c][i0..i0 + lanes * V + 2];
+            let qc = &g.q[c][i0..i0 + lanes * V];
             for (v, x) in accc.iter_mut().enumerate() {
-                let (wm, w0, wp) = (load(wc, 4 * v), load(wc, 4 * v + 1), load(wc, 4 * v + 2));
-                let y = fma._mm256_fmadd_pd(d[v], w0, load(qc, 4 * v));
-                *x = fma._mm256_fmadd_pd(u[v], wp, fma._mm256_fmadd_pd(l[v], wm, y));
+                let at = lanes * v;
+                let (wm, w0, wp) = (r.load(wc, at), r.load(wc, at + 1), r.load(wc, at + 2));
+                let y = r.fmadd(d[v], w0, r.load(qc, at));
+                *x = r.fmadd(u[v], wp, r.fmadd(l[v], wm, y));
             }
         }
         for (ac, bc) in g.a.chunks_exact(n).zip(g.b.chunks_exact(n)) {
             let mut a = [zero; V];
-            let ac = &ac[i0..i0 + 4 * V];
+            let ac = &ac[i0..i0 + lanes * V];
             for (v, x) in a.iter_mut().enumerate() {
-                *x = load(ac, 4 * v);
+                *x = r.load(ac, lanes * v);
             }
             let b: &[f64; 4] = bc[j0..j0 + 4].try_into().expect("4 columns");
             for (accc, &bj) in acc.iter_mut().zip(b) {
-                let bj = avx._mm256_set1_pd(bj);
+                let bj = r.splat(bj);
                 for (x, av) in accc.iter_mut().zip(&a) {
-                    *x = fma._mm256_fmadd_pd(*av, bj, *x);
+                    *x = r.fmadd(*av, bj, *x);
                 }
             }
         }
@@ -651,7 +691,7 @@ mod tile {
         poison: &mut __m256d,
     ) {
         let (n, j0, avx) = (g.n, g.j0, simd.avx);
-        let acc = compute::<V>(simd, g, i0);
+        let acc = compute::<V3, V>(simd, g, i0);
         for (col, x) in cols.iter_mut().zip(&acc) {
             let oc = &mut col[i0..i0 + 4 * V];
             for (v, x) in x.iter().enumerate() {
@@ -677,7 +717,7 @@ mod tile {
     #[inline(always)]
     pub(super) fn diagonal(simd: V3, g: &Group<'_>, cols: &mut [&mut [f64]; 4], poison: &mut __m256d) {
         let (j0, avx) = (g.j0, simd.avx);
-        let acc = compute::<1>(simd, g, j0);
+        let acc = compute::<V3, 1>(simd, g, j0);
         let x = [acc[0][0], acc[1][0], acc[2][0], acc[3][0]];
         let t = transpose(simd, x);
         let blended = [
@@ -692,37 +732,38 @@ mod tile {
         }
     }
 
-    /// Rows `i0 .. i0 + 4 V` of `P G` for the 4 columns `g` (each of
-    /// length `n`): `acc = 0`, then one FMA per `k = 0, 1, …, n - 1`.
+    /// Rows `i0 .. i0 + L V` (`L = R::LANES`) of `P G` for the 4 columns
+    /// `g` (each of length `n`): `acc = 0`, then one FMA per
+    /// `k = 0, 1, …, n - 1`.
     #[inline(always)]
-    pub(super) fn panel_rows<const V: usize>(
-        simd: V3,
+    pub(super) fn panel_rows<R: Reg, const V: usize>(
+        r: R,
         cols: core::slice::ChunksExact<'_, f64>,
         g: &[&[f64]; 4],
         i0: usize,
         out: &mut [&mut [f64]; 4],
     ) {
-        let (fma, avx) = (simd.fma, simd.avx);
-        let zero = avx._mm256_setzero_pd();
+        let lanes = R::LANES;
+        let zero = r.zero();
         let mut acc = [[zero; V]; 4];
         let gk = g[0].iter().zip(g[1]).zip(g[2].iter().zip(g[3]));
         for (pk, ((g0, g1), (g2, g3))) in cols.zip(gk) {
-            let pk = &pk[i0..i0 + 4 * V];
+            let pk = &pk[i0..i0 + lanes * V];
             let mut a = [zero; V];
             for (v, x) in a.iter_mut().enumerate() {
-                *x = load(pk, 4 * v);
+                *x = r.load(pk, lanes * v);
             }
             for (accc, &gj) in acc.iter_mut().zip(&[*g0, *g1, *g2, *g3]) {
-                let gj = avx._mm256_set1_pd(gj);
+                let gj = r.splat(gj);
                 for (x, av) in accc.iter_mut().zip(&a) {
-                    *x = fma._mm256_fmadd_pd(*av, gj, *x);
+                    *x = r.fmadd(*av, gj, *x);
                 }
             }
         }
         for (col, x) in out.iter_mut().zip(&acc) {
-            let oc = &mut col[i0..i0 + 4 * V];
+            let oc = &mut col[i0..i0 + lanes * V];
             for (v, x) in x.iter().enumerate() {
-                store(oc, 4 * v, *x);
+                r.store(oc, lanes * v, *x);
             }
         }
     }
@@ -738,15 +779,15 @@ mod tile {
             let mut o4 = four_mut(oc, 0, n);
             let mut i = 0;
             while i + 8 <= n {
-                panel_rows::<2>(simd, cols.clone(), &g4, i, &mut o4);
+                panel_rows::<V3, 2>(simd, cols.clone(), &g4, i, &mut o4);
                 i += 8;
             }
             if i + 4 <= n {
-                panel_rows::<1>(simd, cols.clone(), &g4, i, &mut o4);
+                panel_rows::<V3, 1>(simd, cols.clone(), &g4, i, &mut o4);
                 i += 4;
             }
             if i < n {
-                panel_rows::<1>(simd, cols.clone(), &g4, n - 4, &mut o4);
+                panel_rows::<V3, 1>(simd, cols.clone(), &g4, n - 4, &mut o4);
             }
         }
     }
@@ -874,21 +915,9 @@ impl TileSweep<'_> {
 mod wide {
     use core::arch::x86_64::{__m256d, __m512d};
     use pulp::bytemuck::cast;
-    use pulp::x86::V4;
+    use pulp::x86::{V3, V4};
 
-    use super::tile::{self, Group};
-
-    #[inline(always)]
-    fn load(v: &[f64], at: usize) -> __m512d {
-        let a: [f64; 8] = v[at..at + 8].try_into().expect("8 entries");
-        cast(a)
-    }
-
-    #[inline(always)]
-    fn store(v: &mut [f64], at: usize, x: __m512d) {
-        let a: [f64; 8] = cast(x);
-        v[at..at + 8].copy_from_slice(&a);
-    }
+    use super::tile::{self, Group, Reg, compute, panel_rows};
 
     /// Lanes 0–3 and 4–7 of `x`.
     #[inline(always)]
@@ -897,46 +926,31 @@ mod wide {
         [f._mm512_castpd512_pd256(x), f._mm512_extractf64x4_pd::<1>(x)]
     }
 
-    /// Entries `(i0 + 8 v + t, j0 + c)`, `v < V`, `t < 8`, `c < 4`, as
-    /// `acc[c][v]`, each by the chain of [`super::sweep_rows`].
-    #[inline(always)]
-    fn compute<const V: usize>(simd: V4, g: &Group<'_>, i0: usize) -> [[__m512d; V]; 4] {
-        let (n, j0, f) = (g.n, g.j0, simd.avx512f);
-        let zero = f._mm512_setzero_pd();
-        let rows = i0..i0 + 8 * V;
-        let (dg, lo, up) = (&g.diag[rows.clone()], &g.sub[rows.clone()], &g.sup[rows]);
-        let (mut d, mut l, mut u) = ([zero; V], [zero; V], [zero; V]);
-        for v in 0..V {
-            d[v] = load(dg, 8 * v);
-            l[v] = load(lo, 8 * v);
-            u[v] = load(up, 8 * v);
+    impl Reg for V4 {
+        const LANES: usize = 8;
+        type V = __m512d;
+        #[inline(always)]
+        fn zero(self) -> __m512d {
+            self.avx512f._mm512_setzero_pd()
         }
-        let mut acc = [[zero; V]; 4];
-        for (c, accc) in acc.iter_mut().enumerate() {
-            // padded column: W[i, j] at 1 + i, so wc[t] = W[i0 - 1 + t, j]
-            let wc = &g.w[c][i0..i0 + 8 * V + 2];
-            let qc = &g.q[c][i0..i0 + 8 * V];
-            for (v, x) in accc.iter_mut().enumerate() {
-                let (wm, w0, wp) = (load(wc, 8 * v), load(wc, 8 * v + 1), load(wc, 8 * v + 2));
-                let y = f._mm512_fmadd_pd(d[v], w0, load(qc, 8 * v));
-                *x = f._mm512_fmadd_pd(u[v], wp, f._mm512_fmadd_pd(l[v], wm, y));
-            }
+        #[inline(always)]
+        fn splat(self, x: f64) -> __m512d {
+            self.avx512f._mm512_set1_pd(x)
         }
-        for (ac, bc) in g.a.chunks_exact(n).zip(g.b.chunks_exact(n)) {
-            let mut a = [zero; V];
-            let ac = &ac[i0..i0 + 8 * V];
-            for (v, x) in a.iter_mut().enumerate() {
-                *x = load(ac, 8 * v);
-            }
-            let b: &[f64; 4] = bc[j0..j0 + 4].try_into().expect("4 columns");
-            for (accc, &bj) in acc.iter_mut().zip(b) {
-                let bj = f._mm512_set1_pd(bj);
-                for (x, av) in accc.iter_mut().zip(&a) {
-                    *x = f._mm512_fmadd_pd(*av, bj, *x);
-                }
-            }
+        #[inline(always)]
+        fn load(self, v: &[f64], at: usize) -> __m512d {
+            let a: [f64; 8] = v[at..at + 8].try_into().expect("8 entries");
+            cast(a)
         }
-        acc
+        #[inline(always)]
+        fn store(self, v: &mut [f64], at: usize, x: __m512d) {
+            let a: [f64; 8] = cast(x);
+            v[at..at + 8].copy_from_slice(&a);
+        }
+        #[inline(always)]
+        fn fmadd(self, a: __m512d, b: __m512d, c: __m512d) -> __m512d {
+            self.avx512f._mm512_fmadd_pd(a, b, c)
+        }
     }
 
     /// As [`tile::below`], `8 V` rows: a tile strictly below the diagonal
@@ -951,12 +965,12 @@ mod wide {
         poison: &mut __m256d,
     ) {
         let (n, j0, f, avx) = (g.n, g.j0, simd.avx512f, simd.avx);
-        let acc = compute::<V>(simd, g, i0);
+        let acc = compute::<V4, V>(simd, g, i0);
         let mut p = f._mm512_setzero_pd();
         for (col, x) in cols.iter_mut().zip(&acc) {
             let oc = &mut col[i0..i0 + 8 * V];
             for (v, x) in x.iter().enumerate() {
-                store(oc, 8 * v, *x);
+                simd.store(oc, 8 * v, *x);
                 p = f._mm512_add_pd(p, f._mm512_sub_pd(*x, *x));
             }
         }
@@ -983,43 +997,9 @@ mod wide {
         }
     }
 
-    /// As [`tile::panel_rows`], `8 V` rows.
-    #[inline(always)]
-    fn panel_rows<const V: usize>(
-        simd: V4,
-        cols: core::slice::ChunksExact<'_, f64>,
-        g: &[&[f64]; 4],
-        i0: usize,
-        out: &mut [&mut [f64]; 4],
-    ) {
-        let f = simd.avx512f;
-        let zero = f._mm512_setzero_pd();
-        let mut acc = [[zero; V]; 4];
-        let gk = g[0].iter().zip(g[1]).zip(g[2].iter().zip(g[3]));
-        for (pk, ((g0, g1), (g2, g3))) in cols.zip(gk) {
-            let pk = &pk[i0..i0 + 8 * V];
-            let mut a = [zero; V];
-            for (v, x) in a.iter_mut().enumerate() {
-                *x = load(pk, 8 * v);
-            }
-            for (accc, &gj) in acc.iter_mut().zip(&[*g0, *g1, *g2, *g3]) {
-                let gj = f._mm512_set1_pd(gj);
-                for (x, av) in accc.iter_mut().zip(&a) {
-                    *x = f._mm512_fmadd_pd(*av, gj, *x);
-                }
-            }
-        }
-        for (col, x) in out.iter_mut().zip(&acc) {
-            let oc = &mut col[i0..i0 + 8 * V];
-            for (v, x) in x.iter().enumerate() {
-                store(oc, 8 * v, *x);
-            }
-        }
-    }
-
     /// As [`tile::panel_product`] (`n ≥ 8`), in tiles of 16 or 8 rows, the
-    /// last 5–7 rows as an 8-row tile ending at row `n - 1`, 1–4 rows by
-    /// [`tile::panel_rows`].
+    /// last 5–7 rows as an 8-row tile ending at row `n - 1`, 1–4 rows in
+    /// AVX2 registers.
     #[inline(always)]
     pub(super) fn panel_product(simd: V4, p: &[f64], g: &[f64], out: &mut [f64], n: usize) {
         let cols = p[..n * n].chunks_exact(n);
@@ -1028,17 +1008,17 @@ mod wide {
             let mut o4 = tile::four_mut(oc, 0, n);
             let mut i = 0;
             while i + 16 <= n {
-                panel_rows::<2>(simd, cols.clone(), &g4, i, &mut o4);
+                panel_rows::<V4, 2>(simd, cols.clone(), &g4, i, &mut o4);
                 i += 16;
             }
             if i + 8 <= n {
-                panel_rows::<1>(simd, cols.clone(), &g4, i, &mut o4);
+                panel_rows::<V4, 1>(simd, cols.clone(), &g4, i, &mut o4);
                 i += 8;
             }
             if n - i > 4 {
-                panel_rows::<1>(simd, cols.clone(), &g4, n - 8, &mut o4);
+                panel_rows::<V4, 1>(simd, cols.clone(), &g4, n - 8, &mut o4);
             } else if i < n {
-                tile::panel_rows::<1>(*simd, cols.clone(), &g4, n - 4, &mut o4);
+                panel_rows::<V3, 1>(*simd, cols.clone(), &g4, n - 4, &mut o4);
             }
         }
     }
