@@ -26,13 +26,13 @@ use std::time::Duration;
 
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, BenchmarkId, Criterion};
-use ekf::samples::{ImplicitForm, ImplicitRotorProblem, implicit_rotor_problem, mesh_state_dim, simulate_implicit};
-use ekf::{
-    Backend, BlockDiagonalMatrix, DenseFaer, DenseNalgebra, Ekf, FilterSetup, ImplicitStep, JacobianStructure,
-    LinearMeasurement, LuKind, ModalBackend, ProcessModel, SelectionMeasurement, SparseFaer, StepStatus,
-    StructuredFaer,
+use ekf::samples::{
+    ImplicitForm, ImplicitRotorProblem, ModalRotorProblem, implicit_rotor_problem, mesh_state_dim, simulate_implicit,
 };
-use nalgebra::{DMatrix, DVector};
+use ekf::{
+    Backend, DenseFaer, DenseNalgebra, Ekf, ImplicitStep, LuKind, ModalBackend, SelectionMeasurement, SparseFaer,
+    StepStatus, StructuredFaer,
+};
 
 const GROUP: &str = "ekf_step";
 const ELEMENTS: [usize; 5] = [8, 16, 32, 64, 128];
@@ -77,125 +77,6 @@ fn bench_backend<B: Backend + Default>(
     });
 }
 
-/// The same filter problem in the modal coordinates of
-/// `rotor_model::block_diagonalize` (`A = T Λ_A T⁻¹`, `A = E⁻¹ Ã` the
-/// rotor's state matrix): `ζ = [T⁻¹ η; k_s; μ]`, transition
-/// `Λ = blockdiag(Λ_b, I₂)` with `Λ_b = (I - h/2 Λ_A,b)⁻¹ (I + h/2 Λ_A,b)`
-/// on each block (the trapezoidal step of the same `A`, block by block),
-/// the two contact-shaped couplings as `F = Λ + L Rᵀ` of rank 4, `H` the
-/// measured rows of `T` (dense), `P₀`, `Q` transformed. For
-/// [`ModalBackend`], the `ekf_step/modal/<elements>` series.
-struct ModalProblem {
-    lambda: std::sync::Arc<BlockDiagonalMatrix>,
-    /// `T` rows of the coupling states `y_c, x_c` (length `n`, zero on the
-    /// parameters).
-    rows: Vec<DVector<f64>>,
-    /// `T⁻¹ g` of each coupling, zero on the parameters.
-    dirs: Vec<DVector<f64>>,
-    gains: Vec<f64>,
-    params: Vec<usize>,
-}
-
-impl ModalProblem {
-    /// The model, the measurement and the setup of `problem` in modal
-    /// coordinates, or `None` if the block diagonalisation fails its bounds.
-    fn new(
-        problem: &ImplicitRotorProblem,
-        elements: usize,
-        settings: &rotor_model::BlockDiagSettings,
-    ) -> Option<(Self, LinearMeasurement, FilterSetup)> {
-        let rotor = rotor_model::Rotor::new(ekf::samples::refined_paper_config(elements / 8)).ok()?;
-        let bd = match rotor_model::block_diagonalize_with(rotor.state_matrix(), settings) {
-            Ok(bd) => bd,
-            Err(e) => {
-                eprintln!("modal, {elements} elements: block diagonalisation failed ({e}); no modal bench");
-                return None;
-            }
-        };
-        let h = problem.process.step().step_size();
-        let nd2 = rotor.n_states();
-        let n = nd2 + 2;
-        let blocks: Vec<DMatrix<f64>> = bd
-            .blocks
-            .iter()
-            .map(|r| {
-                let a = bd.lambda.view((r.start, r.start), (r.len(), r.len()));
-                let id = DMatrix::<f64>::identity(r.len(), r.len());
-                (&id - a * (0.5 * h))
-                    .lu()
-                    .solve(&(&id + a * (0.5 * h)))
-                    .expect("I - h/2 Λ_b regular")
-            })
-            .collect();
-        let lambda = BlockDiagonalMatrix::new(blocks).ok()?.with_identity(2);
-        let mut t_inv = DMatrix::<f64>::identity(n, n);
-        t_inv.view_mut((0, 0), (nd2, nd2)).copy_from(&bd.t_inv);
-        let mut t = DMatrix::<f64>::identity(n, n);
-        t.view_mut((0, 0), (nd2, nd2)).copy_from(&bd.t);
-        let cs = problem.process.couplings();
-        let this = Self {
-            lambda: std::sync::Arc::new(lambda),
-            rows: cs.iter().map(|c| t.row(c.i).transpose()).collect(),
-            dirs: cs.iter().map(|c| &t_inv * &c.direction).collect(),
-            gains: cs.iter().map(|c| c.gain).collect(),
-            params: cs.iter().map(|c| c.j).collect(),
-        };
-        let mut hm = DMatrix::zeros(problem.measured.len(), n);
-        for (k, &i) in problem.measured.iter().enumerate() {
-            hm.row_mut(k).copy_from(&t.row(i));
-        }
-        let s = &problem.setup;
-        let setup = FilterSetup {
-            x0: &t_inv * &s.x0,
-            p0: &t_inv * &s.p0 * t_inv.transpose(),
-            q: &t_inv * &s.q * t_inv.transpose(),
-            r: s.r.clone(),
-        };
-        Some((this, LinearMeasurement::new(hm), setup))
-    }
-}
-
-impl ProcessModel for ModalProblem {
-    fn state_dim(&self) -> usize {
-        self.lambda.dim()
-    }
-
-    fn jacobian_structure(&self) -> JacobianStructure {
-        JacobianStructure::BlockLowRank {
-            base: std::sync::Arc::clone(&self.lambda),
-            rank: 2 * self.dirs.len(),
-        }
-    }
-
-    /// `ζ⁺ = Λ ζ + Σ_c a_c (T ζ)_(i_c) ζ_(j_c) T⁻¹ g_c`.
-    fn propagate(&mut self, _step: u64, x: &DVector<f64>, x_next: &mut DVector<f64>) {
-        self.lambda.mul_vec(x, x_next);
-        for (((row, dir), &a), &j) in self.rows.iter().zip(&self.dirs).zip(&self.gains).zip(&self.params) {
-            x_next.axpy(a * row.dot(x) * x[j], dir, 1.0);
-        }
-    }
-
-    /// `[L | R]`: per coupling `L = T⁻¹ g` twice, `R = a ζ_j (T row i)ᵀ`
-    /// and `a (T ζ)_i e_j`.
-    fn jacobian(&mut self, _step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
-        let r = 2 * self.dirs.len();
-        values.fill(0.0);
-        for (c, (((row, dir), &a), &j)) in self
-            .rows
-            .iter()
-            .zip(&self.dirs)
-            .zip(&self.gains)
-            .zip(&self.params)
-            .enumerate()
-        {
-            values.column_mut(2 * c).copy_from(dir);
-            values.column_mut(2 * c + 1).copy_from(dir);
-            values.column_mut(r + 2 * c).axpy(a * x[j], row, 0.0);
-            values[(j, r + 2 * c + 1)] = a * row.dot(x);
-        }
-    }
-}
-
 /// `ekf_step/modal/<elements>` with `rotor_model::block_diagonalize`'s
 /// default settings, or `ekf_step/<id>/<elements>` with other settings.
 fn bench_modal(
@@ -206,8 +87,12 @@ fn bench_modal(
     variant: Option<(&str, rotor_model::BlockDiagSettings)>,
 ) {
     let (id, settings) = variant.unwrap_or(("modal", Default::default()));
-    let Some((process, measurement, setup)) = ModalProblem::new(problem, elements, &settings) else {
-        return;
+    let (process, measurement, setup) = match ModalRotorProblem::new(problem, elements / 8, &settings) {
+        Ok(made) => made,
+        Err(e) => {
+            eprintln!("{id}, {elements} elements: no modal bench: {e}");
+            return;
+        }
     };
     let mut filter = Ekf::new(process, measurement, setup, ModalBackend::default()).expect("valid modal problem");
     // The modal filter at the finest mesh is at the edge of its numerics

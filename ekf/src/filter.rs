@@ -497,9 +497,10 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
 
     /// The predict and update of [`Ekf::step`] as one covariance pass, for
     /// back ends with [`Backend::prior_cross_covariance`]: after
-    /// [`Ekf::linearise`], `U = P⁻ Hᵀ` comes from the old `P`, then `S`,
-    /// the NIS and the gate, then `P⁺` (or `P⁻` if gated) in one
-    /// [`Backend::fused_covariance`], with one finiteness check.
+    /// [`Ekf::linearise`], `U = P⁻ Hᵀ` from
+    /// [`Backend::prior_cross_covariance`], then `S`, the NIS and the gate,
+    /// then `P⁺` (or `P⁻` if gated) in one [`Backend::fused_covariance`],
+    /// with one finiteness check.
     ///
     /// Returns `None`, with the filter as after [`Ekf::linearise`] (`x̂`,
     /// `P`, the counters and the gate untouched), whenever the result could

@@ -12,7 +12,10 @@ use std::sync::Arc;
 
 use rotor_model::{Rotor, RotorConfig, presets};
 
-use crate::{EkfError, FilterSetup, ImplicitStep, JacobianStructure, LuKind, ProcessModel};
+use crate::{
+    BlockDiagonalMatrix, EkfError, FilterSetup, ImplicitStep, JacobianStructure, LinearMeasurement, LuKind,
+    ProcessModel,
+};
 
 /// One bilinear term `g · a · x[i] · x[j]` of a [`BilinearProcess`].
 #[derive(Debug, Clone, PartialEq)]
@@ -509,4 +512,124 @@ pub fn simulate_implicit(
         truths.push(x.clone());
     }
     (truths, zs)
+}
+
+/// The same filter problem in the modal coordinates of
+/// `rotor_model::block_diagonalize` (`A = T Λ_A T⁻¹`, `A = E⁻¹ Ã` the
+/// rotor's state matrix): `ζ = [T⁻¹ η; k_s; μ]`, transition
+/// `Λ = blockdiag(Λ_b, I₂)` with `Λ_b = (I - h/2 Λ_A,b)⁻¹ (I + h/2 Λ_A,b)`
+/// on each block (the trapezoidal step of the same `A`, block by block),
+/// the two contact-shaped couplings as `F = Λ + L Rᵀ` of rank 4, `H` the
+/// measured rows of `T` (dense), `P₀`, `Q` transformed. The problem of
+/// [`crate::ModalBackend`]'s `ekf_step/modal/<elements>` bench and of the
+/// modal mesh tests.
+#[derive(Debug, Clone)]
+pub struct ModalRotorProblem {
+    lambda: std::sync::Arc<BlockDiagonalMatrix>,
+    /// `T` rows of the coupling states `y_c, x_c` (length `n`, zero on the
+    /// parameters).
+    rows: Vec<DVector<f64>>,
+    /// `T⁻¹ g` of each coupling, zero on the parameters.
+    dirs: Vec<DVector<f64>>,
+    gains: Vec<f64>,
+    params: Vec<usize>,
+}
+
+impl ModalRotorProblem {
+    /// The model, the measurement and the setup of `problem` (made by
+    /// [`implicit_rotor_problem`] with this `refine`) in the modal
+    /// coordinates that `settings` give.
+    ///
+    /// # Errors
+    /// From the rotor model, or the block diagonalisation's error if it
+    /// fails its bounds.
+    pub fn new(
+        problem: &ImplicitRotorProblem,
+        refine: usize,
+        settings: &rotor_model::BlockDiagSettings,
+    ) -> Result<(Self, LinearMeasurement, FilterSetup), EkfError> {
+        let rotor = Rotor::new(refined_paper_config(refine))?;
+        let bd = rotor_model::block_diagonalize_with(rotor.state_matrix(), settings)?;
+        let h = problem.process.step().step_size();
+        let nd2 = rotor.n_states();
+        let n = nd2 + 2;
+        let blocks: Vec<DMatrix<f64>> = bd
+            .blocks
+            .iter()
+            .map(|r| {
+                let a = bd.lambda.view((r.start, r.start), (r.len(), r.len()));
+                let id = DMatrix::<f64>::identity(r.len(), r.len());
+                (&id - a * (0.5 * h))
+                    .lu()
+                    .solve(&(&id + a * (0.5 * h)))
+                    .expect("I - h/2 Λ_b regular")
+            })
+            .collect();
+        let lambda = BlockDiagonalMatrix::new(blocks)?.with_identity(2);
+        let mut t_inv = DMatrix::<f64>::identity(n, n);
+        t_inv.view_mut((0, 0), (nd2, nd2)).copy_from(&bd.t_inv);
+        let mut t = DMatrix::<f64>::identity(n, n);
+        t.view_mut((0, 0), (nd2, nd2)).copy_from(&bd.t);
+        let cs = problem.process.couplings();
+        let this = Self {
+            lambda: std::sync::Arc::new(lambda),
+            rows: cs.iter().map(|c| t.row(c.i).transpose()).collect(),
+            dirs: cs.iter().map(|c| &t_inv * &c.direction).collect(),
+            gains: cs.iter().map(|c| c.gain).collect(),
+            params: cs.iter().map(|c| c.j).collect(),
+        };
+        let mut hm = DMatrix::zeros(problem.measured.len(), n);
+        for (k, &i) in problem.measured.iter().enumerate() {
+            hm.row_mut(k).copy_from(&t.row(i));
+        }
+        let s = &problem.setup;
+        let setup = FilterSetup {
+            x0: &t_inv * &s.x0,
+            p0: &t_inv * &s.p0 * t_inv.transpose(),
+            q: &t_inv * &s.q * t_inv.transpose(),
+            r: s.r.clone(),
+        };
+        Ok((this, LinearMeasurement::new(hm), setup))
+    }
+}
+
+impl ProcessModel for ModalRotorProblem {
+    fn state_dim(&self) -> usize {
+        self.lambda.dim()
+    }
+
+    fn jacobian_structure(&self) -> JacobianStructure {
+        JacobianStructure::BlockLowRank {
+            base: std::sync::Arc::clone(&self.lambda),
+            rank: 2 * self.dirs.len(),
+        }
+    }
+
+    /// `ζ⁺ = Λ ζ + Σ_c a_c (T ζ)_(i_c) ζ_(j_c) T⁻¹ g_c`.
+    fn propagate(&mut self, _step: u64, x: &DVector<f64>, x_next: &mut DVector<f64>) {
+        self.lambda.mul_vec(x, x_next);
+        for (((row, dir), &a), &j) in self.rows.iter().zip(&self.dirs).zip(&self.gains).zip(&self.params) {
+            x_next.axpy(a * row.dot(x) * x[j], dir, 1.0);
+        }
+    }
+
+    /// `[L | R]`: per coupling `L = T⁻¹ g` twice, `R = a ζ_j (T row i)ᵀ`
+    /// and `a (T ζ)_i e_j`.
+    fn jacobian(&mut self, _step: u64, x: &DVector<f64>, values: &mut DMatrix<f64>) {
+        let r = 2 * self.dirs.len();
+        values.fill(0.0);
+        for (c, (((row, dir), &a), &j)) in self
+            .rows
+            .iter()
+            .zip(&self.dirs)
+            .zip(&self.gains)
+            .zip(&self.params)
+            .enumerate()
+        {
+            values.column_mut(2 * c).copy_from(dir);
+            values.column_mut(2 * c + 1).copy_from(dir);
+            values.column_mut(r + 2 * c).axpy(a * x[j], row, 0.0);
+            values[(j, r + 2 * c + 1)] = a * row.dot(x);
+        }
+    }
 }

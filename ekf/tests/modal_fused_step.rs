@@ -1,26 +1,21 @@
 //! The fused step of `ModalBackend` (`Backend::prior_cross_covariance` +
-//! `Backend::fused_covariance`: `U = P⁻ Hᵀ` from the old `P`, the gate
-//! decided first, then predict and Joseph update in one sweep) against the
+//! `Backend::fused_covariance`: `P⁻` and `U = P⁻ Hᵀ`, the gate decided
+//! first, then the Joseph update, in one call of the filter) against the
 //! same filter taking the separate path (`predict_covariance`, then
 //! `cross_covariance` and `joseph_update`, on the same back end), along the
 //! paper's forward-whirl run into contact, with outliers (gated) and
 //! non-finite samples (skipped, the fallback path) injected. Run with
 //! `--release`.
 //!
-//! Tolerance, and its reason: both paths compute the same quantities by
-//! algebraically equal expressions (`P⁻ Hᵀ = Λ (P Λᵀ Hᵀ) + L (H Z)ᵀ +
-//! Z (H L)ᵀ + Q Hᵀ` instead of the product with the formed `P⁻`; `P⁻` plus
-//! the rank-`2m` terms summed in one pass instead of rounded to `P⁻`
-//! first), so per step they differ by rounding only (about 1e-16 of the
-//! largest entry). Along the run in contact the filter amplifies such
-//! differences as it amplifies those of the modal basis
-//! (`modal_equivalence.rs`: R = 1e-12 against a state of 1e-4, a single 1
-//! ms step unstable in contact), most in the first samples, where the
-//! first updates shrink `P0 = 1e-4 I` onto the measured directions. Asserted: the physical state relative to
-//! its largest mechanical entry (k_s, μ relative to themselves), the
-//! covariance relative to its largest entry and the NIS relative, within
-//! `TOL`; every step's outcome, the work counters and the gate counters
-//! identical.
+//! The two paths run the same kernels on the same operands: the fused
+//! step forms `P⁻` by the predict's sweep, takes `U = P⁻ Hᵀ` by the same
+//! panel product as `cross_covariance`, and `P⁺` by the same Joseph sweep
+//! as `joseph_update`. Asserted: state, covariance and NIS equal bit for
+//! bit at every step, every step's outcome, the work counters and the gate
+//! counters identical. (Until session 11 the fused `U` came from the old
+//! `P`, algebraically equal; the paths then differed by up to 2e-11 here,
+//! and at 128 elements the difference made the fused filter diverge:
+//! `modal_fine_mesh.rs`.)
 
 use ekf::{
     Backend, ContactForceEstimator, Coordinates, EstimatorSettings, Jacobian, ModalBackend, Observation, StepStatus,
@@ -31,13 +26,6 @@ use common::{paper_rotor as rotor, paper_truth_to_0_8s as truth};
 
 /// Samples compared: to 0.8 s, 137 ms into the rub.
 const END: usize = 800;
-/// Asserted bound of the differences (measured at commit e388c01, the same
-/// bits before and after its tiled sweep and panel product: `paper` state
-/// 2.2e-11, P 2.9e-12, NIS 3.7e-11; `stabilised` 3.2e-11, 8.9e-11, 7.6e-11; up to
-/// 1.2e-10, 1.6e-10, 7.3e-10 with the other summation orders tried during
-/// development; reached in the first 100 samples, while P0 = 1e-4 I
-/// collapses onto the measured directions).
-const TOL: f64 = 1e-9;
 
 /// `ModalBackend` without its fused path (the trait's default
 /// `prior_cross_covariance` returns `false`).
@@ -92,9 +80,15 @@ fn sample(k: usize, sigma: f64) -> Vec<f64> {
     z
 }
 
-/// Worst differences (state, covariance, NIS) and the number of gated and
-/// skipped samples, after checking that every outcome is the same.
-fn compare(settings: EstimatorSettings) -> (f64, f64, f64, u64, u64) {
+/// The bits of every entry of `v`.
+fn bits<'a>(v: impl IntoIterator<Item = &'a f64>) -> Vec<u64> {
+    v.into_iter().map(|x| x.to_bits()).collect()
+}
+
+/// Runs both filters over the record, checking at every step that the
+/// outcome, the state, the covariance and the NIS are the same bits;
+/// returns the number of gated and skipped samples.
+fn compare(settings: EstimatorSettings) -> (u64, u64) {
     let settings = EstimatorSettings {
         coordinates: Coordinates::Modal,
         ..settings
@@ -102,7 +96,6 @@ fn compare(settings: EstimatorSettings) -> (f64, f64, f64, u64, u64) {
     let sigma = settings.sigma_r;
     let mut fused = ContactForceEstimator::new(rotor(), settings.clone(), ModalBackend::default()).unwrap();
     let mut plain = ContactForceEstimator::new(rotor(), settings, Unfused::default()).unwrap();
-    let (mut worst_x, mut worst_p, mut worst_nis) = (0.0f64, 0.0f64, 0.0f64);
     for k in 0..END {
         let z = sample(k, sigma);
         let (sf, sp) = (fused.step(&z).unwrap(), plain.step(&z).unwrap());
@@ -111,29 +104,20 @@ fn compare(settings: EstimatorSettings) -> (f64, f64, f64, u64, u64) {
             std::mem::discriminant(&sp),
             "step {k}: {sf:?} vs {sp:?}"
         );
-        let (xf, xp) = (fused.state(), plain.state());
-        let scale = xp.rows(0, 72).amax().max(1e-300);
-        let ex = (&xf - &xp).rows(0, 72).amax() / scale;
-        let ep =
-            ((xf[72] - xp[72]).abs() / xp[72].abs().max(1e-3)).max((xf[73] - xp[73]).abs() / xp[73].abs().max(1e-3));
-        worst_x = worst_x.max(ex).max(ep);
+        assert_eq!(nis(&sf).map(f64::to_bits), nis(&sp).map(f64::to_bits), "step {k}: NIS");
+        assert_eq!(
+            bits(fused.state().iter()),
+            bits(plain.state().iter()),
+            "step {k}: state"
+        );
         let (pf, pp) = (fused.filter().covariance(), plain.filter().covariance());
+        assert_eq!(bits(pf.iter()), bits(pp.iter()), "step {k}: covariance");
         assert_eq!(pf, &pf.transpose(), "step {k}: fused P exactly symmetric");
-        worst_p = worst_p.max((pf - pp).amax() / pp.amax());
-        if let (Some(a), Some(b)) = (nis(&sf), nis(&sp)) {
-            worst_nis = worst_nis.max((a - b).abs() / a.abs().max(1e-300));
-        }
-        if k % 100 == 99 {
-            println!("step {k}: state {worst_x:.2e}, P {worst_p:.2e}, NIS {worst_nis:.2e}");
-        }
     }
     assert_eq!(fused.filter().stats(), plain.filter().stats());
     assert_eq!(fused.filter().gated_updates(), plain.filter().gated_updates());
     assert_eq!(fused.filter().gate_reopened(), plain.filter().gate_reopened());
     (
-        worst_x,
-        worst_p,
-        worst_nis,
         fused.filter().gated_updates(),
         fused.filter().stats().skipped_measurements,
     )
@@ -141,17 +125,15 @@ fn compare(settings: EstimatorSettings) -> (f64, f64, f64, u64, u64) {
 
 #[test]
 fn paper_fused_step_equals_the_separate_steps() {
-    let (x, p, nis, gated, skipped) = compare(EstimatorSettings::paper());
-    println!("paper: worst state {x:.2e}, P {p:.2e}, NIS {nis:.2e}; gated {gated}, skipped {skipped}");
+    let (gated, skipped) = compare(EstimatorSettings::paper());
+    println!("paper: gated {gated}, skipped {skipped}");
     assert_eq!(skipped, 9, "NaN samples 0, 89, …, 712");
-    assert!(x <= TOL && p <= TOL && nis <= TOL, "state {x:e}, P {p:e}, NIS {nis:e}");
 }
 
 #[test]
 fn stabilised_fused_step_equals_the_separate_steps() {
-    let (x, p, nis, gated, skipped) = compare(EstimatorSettings::stabilised());
-    println!("stabilised: worst state {x:.2e}, P {p:.2e}, NIS {nis:.2e}; gated {gated}, skipped {skipped}");
+    let (gated, skipped) = compare(EstimatorSettings::stabilised());
+    println!("stabilised: gated {gated}, skipped {skipped}");
     assert_eq!(skipped, 9, "NaN samples 0, 89, …, 712");
     assert!(gated >= 1, "the outliers are gated");
-    assert!(x <= TOL && p <= TOL && nis <= TOL, "state {x:e}, P {p:e}, NIS {nis:e}");
 }

@@ -14,7 +14,7 @@
 //! | [`DenseBackend`] | forms `F`; two full products, `4 n³` flops | forms `I - K H`; two full products, `4 n³` flops |
 //! | [`StructuredBackend`] | `F₀ P` plus rank-`r` terms, lower half of `(F P) Fᵀ`: `3 n³` flops (faer), never forms `F` | `P + K Vᵀ + V Kᵀ`, lower half: `2 n² m` flops, never forms `K H` |
 //!
-//! | [`ModalBackend`] | for [`Jacobian::BlockLowRank`] `F = Λ + L Rᵀ`: `W = P Λᵀ` (`O(n² b̄)`), then one sweep of the lower half (`Λ W`, `Q`, rank-`2r` terms `O(n² r)`) writing both halves | fused with the predict in `Ekf::step` ([`Backend::prior_cross_covariance`]): the same sweep with the rank-`2m` terms appended; alone, as the structured one |
+//! | [`ModalBackend`] | for [`Jacobian::BlockLowRank`] `F = Λ + L Rᵀ`: `W = P Λᵀ` (`O(n² b̄)`), then one sweep of the lower half (`Λ W`, `Q`, rank-`2r` terms `O(n² r)`) writing both halves | `U = P⁻ Hᵀ` by a register-tile panel product, `P⁺` by the same sweep in its plain mode (rank-`2m` Joseph terms on `P⁻`); `Ekf::step` runs both in one call ([`Backend::prior_cross_covariance`]), bit for bit the separate path |
 //! | [`SparseBackend`] | for [`Jacobian::SparseImplicit`]: sparse `R P`, LU solves `L⁻¹ (·)` with `n` right-hand sides, twice; never forms `Φ` | as the structured one |
 //!
 //! The sparse back end's Jacobian is the implicit step of `E η̇ = Ã η`
@@ -139,9 +139,14 @@ pub trait Backend: std::fmt::Debug {
         out: &mut DMatrix<f64>,
     );
 
-    /// Fused step, first half: `u ← P⁻ Hᵀ` for `P⁻ = F P Fᵀ + Q`, from the
-    /// old `P` and without forming `P⁻`, so that the filter can compute
-    /// `S`, the NIS and the gate's decision before any `n × n` work.
+    /// Fused step, first half: `u ← P⁻ Hᵀ` for `P⁻ = F P Fᵀ + Q`, so that
+    /// the filter can compute `S`, the NIS and the gate's decision before
+    /// the update; the back end may keep `P⁻` for the second half. `u` must
+    /// be the product with the `P⁻` that [`Backend::fused_covariance`]
+    /// updates, to rounding of that product: the Joseph form
+    /// `P⁻ - K Uᵀ - U Kᵀ + K S Kᵀ` forgives errors in `K` but not a `U`
+    /// that belongs to another `P⁻` (an algebraically equal `U` computed
+    /// from the old `P` made the modal filter diverge at 128 elements).
     /// Returns `false` (leaving `u` unspecified) if the back end has no
     /// fused path for this `f` and `h`: the filter then calls
     /// [`Backend::predict_covariance`], [`Backend::cross_covariance`] and

@@ -29,14 +29,17 @@
 //! where AVX2 and FMA are available ([`TileSweep`]), otherwise column by
 //! column ([`LowerSweep`], `pulp`), the same values bit for bit.
 //!
-//! The update is fused with the predict ([`Backend::prior_cross_covariance`],
-//! [`Backend::fused_covariance`]): `U = P⁻ Hᵀ` is computed from the old `P`
-//! (`Λ (P Λᵀ Hᵀ) + [Z | L] (H [L | Z])ᵀ + Q Hᵀ`, with `Λᵀ Hᵀ` and `Q Hᵀ`
-//! kept between steps), and `P⁺ = P⁻ + K Vᵀ + V Kᵀ` (`V = K S / 2 - U`, the
-//! structured back end's rank-`2m` Joseph form) is the same sweep with the
-//! `2m` update terms appended to the `2r` predict terms, so `P⁻` is never
-//! formed. The separate `joseph_update` (for `Ekf::update` alone) is the
-//! structured back end's.
+//! The update is `U = P⁻ Hᵀ` (a panel product) and `P⁺ = P⁻ + K Vᵀ + V Kᵀ`
+//! (`V = K S / 2 - U`, the structured back end's rank-`2m` Joseph form) by
+//! the same tiled sweep in its plain mode, where each entry's chain starts
+//! from `P⁻` ([`joseph_sweep`]). `Ekf::step` runs predict and update in one
+//! call ([`Backend::prior_cross_covariance`], [`Backend::fused_covariance`])
+//! with the same kernels on the same operands as the separate predict and
+//! update, so the two paths agree bit for bit. (Until session 11 the fused
+//! step took `U` from the old `P` and appended the update's terms to the
+//! predict's sweep, one sweep fewer; that `U` is not the product with the
+//! `P⁻` the sweep forms, and on the 128-element mesh the difference made
+//! the filter lose positive definiteness: `docs/performance.md`.)
 //!
 //! Other Jacobians (dense, base plus columns, sparse implicit) are handed to
 //! the structured faer back end.
@@ -344,8 +347,12 @@ struct LowerSweep<'a> {
     out: &'a mut [f64],
 }
 
-/// The read-only operands of [`LowerSweep`].
+/// The read-only operands of [`LowerSweep`]. With `plain`, the chain of
+/// an entry starts from `w[j n + i]` (`w` an unpadded `n × n` matrix, the
+/// update's `P⁻`) instead of `d W[i] + l W[i-1] + u W[i+1] + Q`, and
+/// `diag`, `sub`, `sup` and `q` are not read.
 struct SweepInputs<'a> {
+    plain: bool,
     diag: &'a [f64],
     sub: &'a [f64],
     sup: &'a [f64],
@@ -416,8 +423,7 @@ fn lower_sweep(inputs: SweepInputs<'_>, out: &mut [f64]) -> bool {
     crate::linalg::simd::all_finite(out)
 }
 
-/// `out ← P G` for the `n × c` panels `G` (`P G` and `P R` of the fused
-/// step): by [`tile::panel_product`] where AVX2 and FMA are available and
+/// `out ← P G` for the `n × c` panels `G` (`P⁻ Hᵀ` and `P R`): by [`tile::panel_product`] where AVX2 and FMA are available and
 /// `c` is a multiple of 4 (each entry one chain of FMAs over `k = 0 … n-1`
 /// from 0, as faer's kernel sums at these sizes: the same bits, checked by
 /// the unit test `panel_product_equals_faer`), otherwise by faer.
@@ -465,18 +471,22 @@ fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, out: &m
         v[at..at + R].try_into().expect("R rows")
     }
     let n = sw.n;
-    let ld = n + 2;
-    let (d, l, u) = (arr::<R>(sw.diag, i0), arr::<R>(sw.sub, i0), arr::<R>(sw.sup, i0));
-    let q = arr::<R>(sw.q, j * n + i0);
-    // padded column: W[i, j] at j * ld + 1 + i
-    let (wm, w0, wp) = (
-        arr::<R>(sw.w, j * ld + i0),
-        arr::<R>(sw.w, j * ld + i0 + 1),
-        arr::<R>(sw.w, j * ld + i0 + 2),
-    );
     let mut acc = [0.0f64; R];
-    for t in 0..R {
-        acc[t] = u[t].mul_add(wp[t], l[t].mul_add(wm[t], d[t].mul_add(w0[t], q[t])));
+    if sw.plain {
+        acc = *arr::<R>(sw.w, j * n + i0);
+    } else {
+        let ld = n + 2;
+        let (d, l, u) = (arr::<R>(sw.diag, i0), arr::<R>(sw.sub, i0), arr::<R>(sw.sup, i0));
+        let q = arr::<R>(sw.q, j * n + i0);
+        // padded column: W[i, j] at j * ld + 1 + i
+        let (wm, w0, wp) = (
+            arr::<R>(sw.w, j * ld + i0),
+            arr::<R>(sw.w, j * ld + i0 + 1),
+            arr::<R>(sw.w, j * ld + i0 + 2),
+        );
+        for t in 0..R {
+            acc[t] = u[t].mul_add(wp[t], l[t].mul_add(wm[t], d[t].mul_add(w0[t], q[t])));
+        }
     }
     for (ac, bc) in sw.a.chunks_exact(n).zip(sw.b.chunks_exact(n)) {
         let bc = bc[j];
@@ -529,6 +539,7 @@ mod tile {
     /// columns (and merged by the compiler): `diag`, `sub`, `sup` and the
     /// columns of `Q` have length `n`, those of the padded `W` `n + 2`.
     pub(super) struct Group<'a> {
+        pub(super) plain: bool,
         pub(super) j0: usize,
         pub(super) diag: &'a [f64],
         pub(super) sub: &'a [f64],
@@ -641,24 +652,33 @@ mod tile {
     pub(super) fn compute<R: Reg, const V: usize>(r: R, g: &Group<'_>, i0: usize) -> [[R::V; V]; 4] {
         let (n, j0, lanes) = (g.n, g.j0, R::LANES);
         let zero = r.zero();
-        let rows = i0..i0 + lanes * V;
-        let (dg, lo, up) = (&g.diag[rows.clone()], &g.sub[rows.clone()], &g.sup[rows]);
-        let (mut d, mut l, mut u) = ([zero; V], [zero; V], [zero; V]);
-        for v in 0..V {
-            d[v] = r.load(dg, lanes * v);
-            l[v] = r.load(lo, lanes * v);
-            u[v] = r.load(up, lanes * v);
-        }
         let mut acc = [[zero; V]; 4];
-        for (c, accc) in acc.iter_mut().enumerate() {
-            // padded column: W[i, j] at 1 + i, so wc[t] = W[i0 - 1 + t, j]
-            let wc = &g.w[c][i0..i0 + lanes * V + 2];
-            let qc = &g.q[c][i0..i0 + lanes * V];
-            for (v, x) in accc.iter_mut().enumerate() {
-                let at = lanes * v;
-                let (wm, w0, wp) = (r.load(wc, at), r.load(wc, at + 1), r.load(wc, at + 2));
-                let y = r.fmadd(d[v], w0, r.load(qc, at));
-                *x = r.fmadd(u[v], wp, r.fmadd(l[v], wm, y));
+        if g.plain {
+            for (c, accc) in acc.iter_mut().enumerate() {
+                let wc = &g.w[c][i0..i0 + lanes * V];
+                for (v, x) in accc.iter_mut().enumerate() {
+                    *x = r.load(wc, lanes * v);
+                }
+            }
+        } else {
+            let rows = i0..i0 + lanes * V;
+            let (dg, lo, up) = (&g.diag[rows.clone()], &g.sub[rows.clone()], &g.sup[rows]);
+            let (mut d, mut l, mut u) = ([zero; V], [zero; V], [zero; V]);
+            for v in 0..V {
+                d[v] = r.load(dg, lanes * v);
+                l[v] = r.load(lo, lanes * v);
+                u[v] = r.load(up, lanes * v);
+            }
+            for (c, accc) in acc.iter_mut().enumerate() {
+                // padded column: W[i, j] at 1 + i, so wc[t] = W[i0 - 1 + t, j]
+                let wc = &g.w[c][i0..i0 + lanes * V + 2];
+                let qc = &g.q[c][i0..i0 + lanes * V];
+                for (v, x) in accc.iter_mut().enumerate() {
+                    let at = lanes * v;
+                    let (wm, w0, wp) = (r.load(wc, at), r.load(wc, at + 1), r.load(wc, at + 2));
+                    let y = r.fmadd(d[v], w0, r.load(qc, at));
+                    *x = r.fmadd(u[v], wp, r.fmadd(l[v], wm, y));
+                }
             }
         }
         for (ac, bc) in g.a.chunks_exact(n).zip(g.b.chunks_exact(n)) {
@@ -860,10 +880,11 @@ impl TileSweep<'_> {
         let n = inputs.n;
         let mut poison = simd.avx._mm256_setzero_pd();
         let mut scalar_poison = 0.0;
-        let ld = n + 2;
+        let ld = if inputs.plain { n } else { n + 2 };
         let grouped = n / 4 * 4;
         for j0 in (0..grouped).step_by(4) {
             let g = tile::Group {
+                plain: inputs.plain,
                 j0,
                 diag: &inputs.diag[..n],
                 sub: &inputs.sub[..n],
@@ -1136,9 +1157,8 @@ pub struct ModalBackend {
     /// (see [`LowerSweep`]), and the panel of a big block's rows `Λ_I W[I, :]`.
     h: Vec<f64>,
     panel: Vec<f64>,
-    /// The rank terms of the sweep: `A = [L | Z | K | V]`,
-    /// `B = [Z | L | V | K]` (`n × (2r + 2m)`; the first `2r` columns are
-    /// the predict's, the last `2m` the update's).
+    /// The predict's rank terms of the sweep: `A = [L | Z]`, `B = [Z | L]`
+    /// (`n × 2r`).
     left: DMatrix<f64>,
     right: DMatrix<f64>,
     /// Number of active pairs `r` of the last low-rank set-up.
@@ -1148,79 +1168,86 @@ pub struct ModalBackend {
     y: DMatrix<f64>,
     ly: DMatrix<f64>,
     small: DMatrix<f64>,
-    /// Fused step: `G = Λᵀ Hᵀ` and `Q Hᵀ` (constants of the filter, kept
-    /// with the `Λ`, `Q` and `H` they were made for), `P G`, `H [L | Z]`.
-    fused: Option<FusedConstants>,
-    pg: DMatrix<f64>,
-    hlz: DMatrix<f64>,
+    /// `Hᵀ`, kept with the `H` it was made for.
+    ht: Option<Transposed>,
+    /// The fused step's `P⁻` (formed by the first sweep).
+    prior: DMatrix<f64>,
+    /// The update's rank terms `[K | V]` and `[V | K]` (`n × 2m`).
+    update_left: DMatrix<f64>,
+    update_right: DMatrix<f64>,
 }
 
-/// The per-filter constants of the fused step (see
-/// [`Backend::prior_cross_covariance`]).
+/// `Hᵀ` (`n × m`, column major) for the panel product `U = P⁻ Hᵀ`, with
+/// the `H` it was made for (compared bitwise: one memcmp, stricter than
+/// `==` only for ±0 and NaN, which at worst transposes again).
 #[derive(Debug, Clone)]
-struct FusedConstants {
-    /// Identity of `Λ` and `Q` (address and dimension) and the `H` they
-    /// were made for (compared entry by entry, `m n` comparisons).
-    base_key: (usize, usize),
-    q_key: (usize, usize),
-    q_diagonal: Vec<f64>,
+struct Transposed {
     h: DMatrix<f64>,
-    /// `Λᵀ Hᵀ`, `Q Hᵀ` (`n × m`).
-    g: DMatrix<f64>,
-    qh: DMatrix<f64>,
+    ht: DMatrix<f64>,
 }
 
-impl FusedConstants {
-    fn fits(&self, base: &BlockDiagonalMatrix, q: &DMatrix<f64>, h: &DMatrix<f64>) -> bool {
-        let n = q.nrows();
-        self.base_key == (base as *const BlockDiagonalMatrix as usize, base.dim())
-            && self.q_key == (q.as_ptr() as usize, n)
-            && self
-                .q_diagonal
-                .iter()
-                .enumerate()
-                .all(|(i, d)| q.as_slice()[i * (n + 1)] == *d)
-            && self.h.shape() == h.shape()
-            // bitwise (one memcmp; stricter than `==` only for ±0 and NaN,
-            // which at worst remakes the constants)
+impl Transposed {
+    fn fits(&self, h: &DMatrix<f64>) -> bool {
+        self.h.shape() == h.shape()
             && pulp::bytemuck::cast_slice::<f64, u64>(self.h.as_slice())
                 == pulp::bytemuck::cast_slice::<f64, u64>(h.as_slice())
     }
+}
 
-    fn new(base: &BlockDiagonalMatrix, q: &DMatrix<f64>, h: &DMatrix<f64>) -> Self {
-        let (m, n) = h.shape();
-        let mut g = DMatrix::zeros(n, m);
-        let ht = h.transpose();
-        for c in 0..m {
-            base.mul_transpose_vec(ht.column(c).as_slice(), g.column_mut(c).as_mut_slice());
-        }
-        let mut qh = DMatrix::zeros(n, m);
-        matmul(
-            MatMut::from_column_major_slice_mut(qh.as_mut_slice(), n, m),
-            Accum::Replace,
-            MatRef::from_column_major_slice(q.as_slice(), n, n),
-            MatRef::from_column_major_slice(h.as_slice(), m, n).transpose(),
-            1.0,
-            Par::Seq,
-        );
-        Self {
-            base_key: (base as *const BlockDiagonalMatrix as usize, base.dim()),
-            q_key: (q.as_ptr() as usize, q.nrows()),
-            q_diagonal: q.diagonal().iter().copied().collect(),
-            h: h.clone(),
-            g,
-            qh,
-        }
+/// `out ← P⁻ + lower(A Bᵀ)` mirrored, `A = [K | V]`, `B = [V | K]`,
+/// `V = K S / 2 - U`: the rank-`2m` Joseph form `(I - K H) P⁻ (I - K H)ᵀ
+/// + K R Kᵀ` expanded with `U = P⁻ Hᵀ` and `S = H U + R` (it does not use
+/// `H` itself), by the sweep of [`LowerSweep`] in its `plain` mode (the
+/// chain of each entry starts from `P⁻`). Returns whether every entry of
+/// `out` is finite.
+#[allow(clippy::too_many_arguments)]
+fn joseph_sweep(
+    prior: &DMatrix<f64>,
+    gain: &DMatrix<f64>,
+    u: &DMatrix<f64>,
+    s: &DMatrix<f64>,
+    left: &mut DMatrix<f64>,
+    right: &mut DMatrix<f64>,
+    out: &mut DMatrix<f64>,
+) -> bool {
+    let (n, m) = gain.shape();
+    if left.shape() != (n, 2 * m) {
+        *left = DMatrix::zeros(n, 2 * m);
+        *right = DMatrix::zeros(n, 2 * m);
     }
+    let (ls, rs) = (left.as_mut_slice(), right.as_mut_slice());
+    pulp::Arch::new().dispatch(JosephTerms {
+        v: &mut rs[..m * n],
+        k: gain.as_slice(),
+        u: u.as_slice(),
+        s,
+        n,
+    });
+    rs[m * n..].copy_from_slice(gain.as_slice());
+    ls[..m * n].copy_from_slice(gain.as_slice());
+    ls[m * n..].copy_from_slice(&rs[..m * n]);
+    let pm = prior.as_slice();
+    // `diag`, `sub`, `sup` and `q` are not read in the plain mode
+    let inputs = SweepInputs {
+        plain: true,
+        diag: &pm[..n],
+        sub: &pm[..n],
+        sup: &pm[..n],
+        w: pm,
+        q: pm,
+        a: left.as_slice(),
+        b: right.as_slice(),
+        n,
+    };
+    lower_sweep(inputs, out.as_mut_slice())
 }
 
 impl ModalBackend {
     /// The predict's low-rank set-up: the active pairs of `values` into
     /// `left[:, ..r] = L`, `rr = R`, then `Y = P R` and
     /// `Z = Λ Y + L (Rᵀ Y) / 2` into `left[:, r..2r]`, and
-    /// `right[:, ..2r] = [Z | L]`; `r` is kept in `self.rank`, and `extra`
-    /// more columns are left for the update's terms.
-    fn low_rank_terms(&mut self, p: &DMatrix<f64>, base: &BlockDiagonalMatrix, values: &DMatrix<f64>, extra: usize) {
+    /// `right[:, ..2r] = [Z | L]`; `r` is kept in `self.rank`.
+    fn low_rank_terms(&mut self, p: &DMatrix<f64>, base: &BlockDiagonalMatrix, values: &DMatrix<f64>) {
         let n = p.nrows();
         let r_all = values.ncols() / 2;
         // Non-zero pairs only (a model declares its largest rank and fills
@@ -1231,9 +1258,9 @@ impl ModalBackend {
         self.rank = r;
         // room for every pair of `values`, so that a rank that changes from
         // step to step (contact on and off) does not reallocate
-        if self.left.nrows() != n || self.left.ncols() < 2 * r + extra {
-            self.left = DMatrix::zeros(n, 2 * r_all + extra);
-            self.right = DMatrix::zeros(n, 2 * r_all + extra);
+        if self.left.nrows() != n || self.left.ncols() < 2 * r {
+            self.left = DMatrix::zeros(n, 2 * r_all);
+            self.right = DMatrix::zeros(n, 2 * r_all);
         }
         if r == 0 {
             return;
@@ -1347,6 +1374,7 @@ impl ModalBackend {
             }
         }
         let inputs = SweepInputs {
+            plain: false,
             diag: &base.diag_sweep,
             sub: &base.sub,
             sup: &base.sup,
@@ -1368,7 +1396,7 @@ impl ModalBackend {
         q: &DMatrix<f64>,
         out: &mut DMatrix<f64>,
     ) {
-        self.low_rank_terms(p, base, values, 0);
+        self.low_rank_terms(p, base, values);
         let k = 2 * self.rank;
         // the filter checks P⁻ itself on this path (`Ekf::finish_predict`)
         let _finite = self.sweep(p, base, q, k, out);
@@ -1383,7 +1411,9 @@ impl Backend for ModalBackend {
     fn prepare(&mut self, n: usize, m: usize) {
         self.fallback.prepare(n, m);
         self.h = vec![0.0; (n + 2) * n];
-        self.pg = DMatrix::zeros(n, m);
+        self.prior = DMatrix::zeros(n, n);
+        self.update_left = DMatrix::zeros(n, 2 * m);
+        self.update_right = DMatrix::zeros(n, 2 * m);
     }
 
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
@@ -1393,46 +1423,39 @@ impl Backend for ModalBackend {
         }
     }
 
+    /// `U = P Hᵀ`: for a dense `H` the panel product of the fused step
+    /// (so that the separate and the fused step agree bit for bit).
     fn cross_covariance(&mut self, p: &DMatrix<f64>, h: Observation<'_>, u: &mut DMatrix<f64>) {
         match h {
             Observation::Selection(_) => self.fallback.cross_covariance(p, h, u),
-            Observation::Dense(h) => {
-                let (n, m) = (p.nrows(), h.nrows());
-                matmul(
-                    MatMut::from_column_major_slice_mut(u.as_mut_slice(), n, m),
-                    Accum::Replace,
-                    MatRef::from_column_major_slice(p.as_slice(), n, n),
-                    MatRef::from_column_major_slice(h.as_slice(), m, n).transpose(),
-                    1.0,
-                    Par::Seq,
-                );
-            }
+            Observation::Dense(h) => times_transpose(&mut self.ht, p, h, u),
         }
     }
 
+    /// The rank-`2m` Joseph form of the fused step ([`joseph_sweep`]).
     fn joseph_update(
         &mut self,
         p: &DMatrix<f64>,
-        h: Observation<'_>,
+        _h: Observation<'_>,
         k: &DMatrix<f64>,
-        r: &DMatrix<f64>,
+        _r: &DMatrix<f64>,
         u: &DMatrix<f64>,
         s: &DMatrix<f64>,
         out: &mut DMatrix<f64>,
     ) {
-        // The structured rank-2m form, which does not use H.
-        self.fallback.joseph_update(p, h, k, r, u, s, out);
+        // the filter checks `out` itself on this path (`Ekf::update`)
+        let _finite = joseph_sweep(p, k, u, s, &mut self.update_left, &mut self.update_right, out);
     }
 
-    /// For [`Jacobian::BlockLowRank`] and a dense `H`:
-    ///
-    /// ```text
-    /// U = P⁻ Hᵀ = Λ (P G) + L (H Z)ᵀ + Z (H L)ᵀ + Q Hᵀ,   G = Λᵀ Hᵀ
-    /// ```
-    ///
-    /// (`P⁻ = Λ P Λᵀ + L Zᵀ + Z Lᵀ + Q` as in the predict): one `n × n` by
-    /// `n × m` product `P G`, the rest `O(n m (b̄ + r))`; `G` and `Q Hᵀ`
-    /// are kept between steps.
+    /// For [`Jacobian::BlockLowRank`] and a dense `H`: `P⁻` by the predict's
+    /// sweep, kept for [`Backend::fused_covariance`], then `U = P⁻ Hᵀ` by
+    /// the panel product. `U` is that of the `P⁻` the update starts from;
+    /// computing it from the old `P` instead (`Λ (P Λᵀ Hᵀ) + …`, one sweep
+    /// fewer) differs from it by the rounding of `Λ P Λᵀ`, which the Joseph
+    /// form does not forgive: with the 301-state blocks of the 128-element
+    /// mesh, 1e-9 of `U` (`docs/performance.md`), and the filter lost
+    /// positive definiteness in 5 steps. Returns `false` (the filter then
+    /// takes the separate path, which reports it) if `P⁻` is not finite.
     fn prior_cross_covariance(
         &mut self,
         p: &DMatrix<f64>,
@@ -1444,85 +1467,63 @@ impl Backend for ModalBackend {
         let (Jacobian::BlockLowRank { base, values }, Observation::Dense(hm)) = (f, h) else {
             return false;
         };
-        let (n, m) = (p.nrows(), hm.nrows());
-        if !self.fused.as_ref().is_some_and(|c| c.fits(base, q, hm)) {
-            self.fused = Some(FusedConstants::new(base, q, hm));
+        let n = p.nrows();
+        self.low_rank_terms(p, base, values);
+        let mut prior = std::mem::take(&mut self.prior);
+        if prior.shape() != (n, n) {
+            prior = DMatrix::zeros(n, n);
         }
-        self.low_rank_terms(p, base, values, 2 * m);
-        let r = self.rank;
-        let consts = self.fused.as_ref().expect("set above");
-        // P G, then U = Λ (P G) + Q Hᵀ
-        panel_product(p.as_slice(), consts.g.as_slice(), self.pg.as_mut_slice(), n, m);
-        base.apply_left(self.pg.as_slice(), u.as_mut_slice(), m);
-        for (o, x) in u.as_mut_slice().iter_mut().zip(consts.qh.as_slice()) {
-            *o += x;
+        let finite = self.sweep(p, base, q, 2 * self.rank, &mut prior);
+        self.prior = prior;
+        if !finite {
+            return false;
         }
-        if r > 0 {
-            // H [L | Z] (m × 2r); U += [Z | L] (H [L | Z])ᵀ
-            if self.hlz.shape() != (m, 2 * r) {
-                self.hlz = DMatrix::zeros(m, 2 * r);
-            }
-            let hv = MatRef::from_column_major_slice(hm.as_slice(), m, n);
-            matmul(
-                MatMut::from_column_major_slice_mut(self.hlz.as_mut_slice(), m, 2 * r),
-                Accum::Replace,
-                hv,
-                MatRef::from_column_major_slice(&self.left.as_slice()[..n * 2 * r], n, 2 * r),
-                1.0,
-                Par::Seq,
-            );
-            matmul(
-                MatMut::from_column_major_slice_mut(u.as_mut_slice(), n, m),
-                Accum::Add,
-                MatRef::from_column_major_slice(&self.right.as_slice()[..n * 2 * r], n, 2 * r),
-                MatRef::from_column_major_slice(self.hlz.as_slice(), m, 2 * r).transpose(),
-                1.0,
-                Par::Seq,
-            );
-        }
+        times_transpose(&mut self.ht, &self.prior, hm, u);
         true
     }
 
-    /// One sweep: `lower(Λ P Λᵀ + Q + L Zᵀ + Z Lᵀ + K Vᵀ + V Kᵀ)` with
-    /// `V = K S / 2 - U` (the structured back end's rank-`2m` Joseph form),
-    /// then one mirror; `P⁻` is never formed. The finiteness of `out` is
-    /// checked by the sweep on the values it stores.
-    #[allow(clippy::too_many_arguments)]
+    /// `P⁺` from the `P⁻` of [`Backend::prior_cross_covariance`] by
+    /// [`joseph_sweep`], or `P⁻` itself if the measurement was gated
+    /// (`update` `None`): the separate predict and update, bit for bit.
     fn fused_covariance(
         &mut self,
-        p: &DMatrix<f64>,
-        f: Jacobian<'_>,
-        q: &DMatrix<f64>,
+        _p: &DMatrix<f64>,
+        _f: Jacobian<'_>,
+        _q: &DMatrix<f64>,
         _h: Observation<'_>,
         update: Option<UpdateTerms<'_>>,
         out: &mut DMatrix<f64>,
     ) -> bool {
-        let Jacobian::BlockLowRank { base, .. } = f else {
-            unreachable!("fused_covariance after prior_cross_covariance returned false")
-        };
-        let r2 = 2 * self.rank;
-        let k = match update {
-            None => r2,
-            Some(UpdateTerms { gain: kg, u, s, .. }) => {
-                let m = kg.ncols();
-                // right[:, 2r..] = [V | K], left[:, 2r..] = [K | V], V = K S / 2 - U
-                let n = kg.nrows();
-                let (rs, ls) = (self.right.as_mut_slice(), self.left.as_mut_slice());
-                pulp::Arch::new().dispatch(JosephTerms {
-                    v: &mut rs[r2 * n..(r2 + m) * n],
-                    k: kg.as_slice(),
-                    u: u.as_slice(),
-                    s,
-                    n,
-                });
-                rs[(r2 + m) * n..(r2 + 2 * m) * n].copy_from_slice(kg.as_slice());
-                ls[r2 * n..(r2 + m) * n].copy_from_slice(kg.as_slice());
-                ls[(r2 + m) * n..(r2 + 2 * m) * n].copy_from_slice(&rs[r2 * n..(r2 + m) * n]);
-                r2 + 2 * m
+        match update {
+            None => {
+                // checked finite by the sweep that formed it
+                std::mem::swap(out, &mut self.prior);
+                true
             }
-        };
-        self.sweep(p, base, q, k, out)
+            Some(UpdateTerms { gain, u, s, .. }) => joseph_sweep(
+                &self.prior,
+                gain,
+                u,
+                s,
+                &mut self.update_left,
+                &mut self.update_right,
+                out,
+            ),
+        }
     }
+}
+
+/// `u ← p Hᵀ` by [`panel_product`], with `Hᵀ` kept in `cache` between calls.
+fn times_transpose(cache: &mut Option<Transposed>, p: &DMatrix<f64>, h: &DMatrix<f64>, u: &mut DMatrix<f64>) {
+    let (m, n) = h.shape();
+    if !cache.as_ref().is_some_and(|c| c.fits(h)) {
+        *cache = Some(Transposed {
+            h: h.clone(),
+            ht: h.transpose(),
+        });
+    }
+    let ht = &cache.as_ref().expect("set above").ht;
+    panel_product(p.as_slice(), ht.as_slice(), u.as_mut_slice(), n, m);
 }
 
 #[cfg(test)]
@@ -1656,9 +1657,12 @@ mod tests {
 
     /// The tiled sweep (AVX2 and FMA) against the column sweep, for every
     /// remainder `n mod 4`, the sizes where the last group has fewer than 4
-    /// rows below its diagonal tile, and 0, 3 and 16 rank terms: equal bit
-    /// for bit (the same chain of fused multiply–adds per entry), and every
-    /// entry of both halves written.
+    /// rows below its diagonal tile, and 0, 3 and 16 rank terms, in both
+    /// modes: equal bit for bit (the same chain of fused multiply–adds per
+    /// entry), and every entry of both halves written. In the plain mode
+    /// the column sweep against the chain written out,
+    /// `fma(A[i, k-1], B[j, k-1], … fma(A[i, 0], B[j, 0], P⁻[i, j]))`, on
+    /// both halves.
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn tile_sweep_equals_the_column_sweep() {
@@ -1667,22 +1671,30 @@ mod tests {
             eprintln!("no AVX2/FMA: the tiled sweep is not used here");
             return;
         }
-        for n in (1..=17).chain([20, 21, 24, 27, 28, 31, 74]) {
+        for (n, plain) in (1..=17)
+            .chain([20, 21, 24, 27, 28, 31, 74])
+            .flat_map(|n| [(n, false), (n, true)])
+        {
             for k in [0usize, 3, 16] {
                 let diag: Vec<f64> = (0..n).map(|i| v(i, 0, 0.1)).collect();
                 let sub: Vec<f64> = (0..n).map(|i| if i % 3 == 1 { v(i, 1, 0.2) } else { 0.0 }).collect();
                 let sup: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { v(i, 2, 0.3) } else { 0.0 }).collect();
-                let ld = n + 2;
+                let ld = if plain { n } else { n + 2 };
                 let w: Vec<f64> = (0..ld * n)
                     .map(|x| {
                         let (j, i) = (x / ld, x % ld);
-                        if i == 0 || i == ld - 1 { 0.0 } else { v(i, j, 0.4) }
+                        if !plain && (i == 0 || i == ld - 1) {
+                            0.0
+                        } else {
+                            v(i, j, 0.4)
+                        }
                     })
                     .collect();
                 let q: Vec<f64> = (0..n * n).map(|x| v(x % n, x / n, 0.5)).collect();
                 let a: Vec<f64> = (0..n * k).map(|x| v(x % n, x / n, 0.6)).collect();
                 let b: Vec<f64> = (0..n * k).map(|x| v(x % n, x / n, 0.7)).collect();
                 let inputs = || SweepInputs {
+                    plain,
                     diag: &diag,
                     sub: &sub,
                     sup: &sup,
@@ -1701,12 +1713,24 @@ mod tests {
                     want.iter().all(|x| x.is_finite()),
                     "n {n}, k {k}: column sweep wrote every entry"
                 );
+                if plain {
+                    for (x, wx) in want.iter().enumerate() {
+                        let (i, j) = (x % n, x / n);
+                        let (lo, hi) = (i.max(j), i.min(j));
+                        let chain = (0..k).fold(w[hi * n + lo], |acc, c| a[c * n + lo].mul_add(b[c * n + hi], acc));
+                        assert_eq!(wx.to_bits(), chain.to_bits(), "plain, n {n}, k {k}, entry ({i}, {j})");
+                    }
+                }
                 for (name, sweep) in &sweeps {
                     let mut got = vec![f64::NAN; n * n];
                     assert!(sweep(inputs(), &mut got), "{name}, n {n}, k {k}: reported finite");
                     for (x, (g, w)) in got.iter().zip(&want).enumerate() {
                         let (i, j) = (x % n, x / n);
-                        assert_eq!(g.to_bits(), w.to_bits(), "{name}, n {n}, k {k}, entry ({i}, {j})");
+                        assert_eq!(
+                            g.to_bits(),
+                            w.to_bits(),
+                            "{name}, plain {plain}, n {n}, k {k}, entry ({i}, {j})"
+                        );
                     }
                 }
             }
@@ -1729,16 +1753,23 @@ mod tests {
         let (mut non_finite, mut finite) = (0usize, 0usize);
         // 1-9: every remainder mod 4 in AVX2 tiles; 13, 19, 22: AVX-512 tiles
         // of 8 and 16 rows and the 8-row tile ending at n - 1
-        for n in [1usize, 3, 5, 6, 7, 9, 13, 19, 22] {
+        for (n, plain) in [1usize, 3, 5, 6, 7, 9, 13, 19, 22]
+            .into_iter()
+            .flat_map(|n| [(n, false), (n, true)])
+        {
             let k = 2;
-            let ld = n + 2;
+            let ld = if plain { n } else { n + 2 };
             let diag: Vec<f64> = (0..n).map(|i| v(i, 0, 0.1)).collect();
             let sub: Vec<f64> = (0..n).map(|i| if i % 3 == 1 { v(i, 1, 0.2) } else { 0.0 }).collect();
             let sup: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { v(i, 2, 0.3) } else { 0.0 }).collect();
             let w0: Vec<f64> = (0..ld * n)
                 .map(|x| {
                     let (j, i) = (x / ld, x % ld);
-                    if i == 0 || i == ld - 1 { 0.0 } else { v(i, j, 0.4) }
+                    if !plain && (i == 0 || i == ld - 1) {
+                        0.0
+                    } else {
+                        v(i, j, 0.4)
+                    }
                 })
                 .collect();
             let q0: Vec<f64> = (0..n * n).map(|x| v(x % n, x / n, 0.5)).collect();
@@ -1749,13 +1780,15 @@ mod tests {
                     let bad = if at % 2 == 0 { f64::NAN } else { f64::INFINITY };
                     let (mut w, mut q, mut a, mut b) = (w0.clone(), q0.clone(), a0.clone(), b0.clone());
                     match which {
-                        0 if at % ld == 0 || at % ld == ld - 1 => continue, // pad rows stay 0
+                        0 if !plain && (at % ld == 0 || at % ld == ld - 1) => continue, // pad rows stay 0
                         0 => w[at] = bad,
+                        1 if plain => continue, // Q is not read
                         1 => q[at] = bad,
                         2 => a[at] = bad,
                         _ => b[at] = bad,
                     }
                     let inputs = || SweepInputs {
+                        plain,
                         diag: &diag,
                         sub: &sub,
                         sup: &sup,
@@ -1769,7 +1802,10 @@ mod tests {
                         let mut out = vec![0.0; n * n];
                         let reported = sweep(inputs(), &mut out);
                         let scanned = out.iter().all(|x| x.is_finite());
-                        assert_eq!(reported, scanned, "{name}, n {n}, operand {which}, entry {at}");
+                        assert_eq!(
+                            reported, scanned,
+                            "{name}, plain {plain}, n {n}, operand {which}, entry {at}"
+                        );
                         if scanned {
                             finite += 1;
                         } else {
