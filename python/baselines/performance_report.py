@@ -109,7 +109,8 @@ on session 4's Intel AVX-512 machine and 223 / 215 / 746 / 8.7e3 on session 5's 
 (AVX2; `cargo run --release -p rotor-model --example block_diagonal`): the grouping
 follows the rounding of faer's eigenvectors, which depends on the SIMD path it takes.
 At 128 elements no refinement step stays within cond ≤ 1e3 (the first one would take
-cond(T) from 630 to 7.5e4, and the filter with R = 1e-12 then diverges), so its 301-state
+cond(T) from 630 to 7.5e4, and the filter with R = 1e-12 then diverged, with the fused step
+of session 4), so its 301-state
 block stays and the modal predict there is O(n b²) with b ≈ 300, not O(n²)."""
 WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where its time goes
 (instruction counts from the callgrind table above, AVX2 code paths):
@@ -183,25 +184,24 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   contact Jacobian dominates). Wall times several times the CPU time seen earlier were
   machine load. The built-in scenarios stay in physical coordinates: modal ones would be
   several times faster but move the results by about 1e-8 relative.
-- Mesh sweep at 128 elements, modal: on session 10's AVX-512 machine the modal filter
-  diverges at step 5 (S not positive definite, pivot 3, −1.98e-11), before its bench;
-  the bench reports that instead of a time (on sessions 5–9's AVX2 machine it ran, 14×
-  dense faer). Found in session 10, not fixed: the same modal problem runs 600 steps with
-  `DenseFaer`, and with `ModalBackend` when predict and update are called separately; it is
-  the fused step that breaks. The filter converges within the first steps (the largest
-  diagonal of `H Λ (P G)` falls from 6e-9 to 3e-12 by step 5). At step 5 the fused
-  result is refused by one of its checks and the filter falls back to the separate path
-  as designed; that path's S, from the P⁻ its sweep forms out of the fused P⁺ of step 4,
-  has a pivot of −2e-11, so the fused P⁺ is indefinite in a measured direction by more
-  than the measured variance itself. Two candidates checked and ruled out: `H (Λ (P G))`
-  and `(Λᵀ Hᵀ)ᵀ (P G)`, the two associations of the prior term, differ by 1e-21 or less
-  at every step; and the fused U agrees with the P⁻ that the predict sweep forms, `H U`
-  against `H P⁻ Hᵀ`, to 1.4e-18 or less (against entries of 4e-12 to 6e-9), so U is
-  consistent. What is left is the update's own cancellation in modal coordinates
-  (unconfirmed): each entry of P⁺ is a difference of terms about cond(T)² ≈ 4e5 times
-  larger than what `H P⁺ Hᵀ` keeps, so its rounding can exceed the measured variance, and
-  whether it does depends on the rounding of the CPU's SIMD path. A square-root or
-  otherwise PSD-preserving update would remove that; not attempted.
+- Mesh sweep at 128 elements, modal: on session 10's AVX-512 machine the fused modal
+  filter diverged at step 5 (S not positive definite, pivot 3, −1.98e-11); found and fixed
+  in session 11. The fused step took `U = P⁻ Hᵀ` from the old P (`Λ (P Λᵀ Hᵀ) + …`), which
+  is algebraically but not numerically the product with the P⁻ its sweep rounds, and the
+  Joseph form `P⁻ − K Uᵀ − U Kᵀ + K S Kᵀ` forgives errors in K but not in U: an error E
+  enters P⁺ as `−K Eᵀ − E Kᵀ`, indefinite. Measured with a temporary print: on the rows of
+  the two 301-state blocks E was 1e-9 of U (they cancel heavily), on the other rows 1e-12;
+  session 10 had compared only `H U` with `H P⁻ Hᵀ` (1.4e-18) and ruled U out too early.
+  Now the fused step forms P⁻ (the predict's sweep), takes U from it by the panel product,
+  and runs the update as a second pass of the same tiled sweep (each entry's chain starts
+  from P⁻): the same kernels as the separate predict and update, bit for bit
+  (`ekf/tests/modal_fused_step.rs` asserts the bits; `ekf/tests/modal_fine_mesh.rs` runs
+  60 steps at 128 elements; both fail on the old code). The cost is about 5 % of the
+  paper step. P in modal coordinates at 128 elements has a largest eigenvalue of about 1.7e7
+  and a smallest computed one of −8e-3 after 100 steps, −5e-4 after 600 (nalgebra's
+  symmetric eigensolver, a temporary example; 5e-10 and 3e-11 of the largest), so the
+  filter there works at the edge of double precision; a square-root form would remove
+  that, not attempted.
 - Mesh sweep: the 301-state block at 128 elements (above). A basis built from M, K, D
   (undamped modes, each mode's slow and fast root kept together as one 2 × 2 block) would
   see the structure `block_diagonalize(A)` cannot; not tried.
