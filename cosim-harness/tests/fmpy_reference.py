@@ -17,13 +17,15 @@ value as Python's repr (shortest digits that parse back to the same double).
 """
 
 import copy
+import ctypes
+import os
 import pathlib
 import shutil
 import sys
 import tempfile
 
 import fmpy
-from fmpy import read_model_description, simulate_fmu
+from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import Unknown
@@ -49,6 +51,37 @@ def parse_value(text):
         return float(text)
 
 
+def release_pythonfmu_state(unzipdir):
+    """Works around a use-after-free at process exit in pythonfmu 0.7.0's
+    binary (PythonFMU's PySlaveInstance.cpp): the global
+    `std::shared_ptr<PyState> pyState` is destroyed by its `__cxa_atexit`
+    handler, and afterwards `_dl_fini` runs the library's
+    `__attribute__((destructor)) onLibraryUnload`, whose
+    `finalizePythonInterpreter()` assigns `pyState = nullptr` on the dead
+    shared_ptr: an atomic decrement of the freed 128-byte control block
+    (valgrind: "Invalid read of size 4 ... in finalizePythonInterpreter ...
+    8 bytes inside a block of size 128 free'd"). Offset 8 of a free chunk is
+    the malloc bin's `bk` pointer (or tcache key), so now and then glibc
+    aborts with "corrupted double-linked list" after the result is written.
+    The library is never really unloaded (its STB_GNU_UNIQUE symbols make it
+    NODELETE), so both handlers always run at exit. Calling the exported
+    `finalizePythonInterpreter()` here, while `pyState` is alive and no
+    instance is left, releases it properly; both exit handlers then see a
+    null pointer and do nothing. Every pythonfmu binary under `unzipdir`
+    (a container FMU holds its components under resources/) that is loaded
+    is released; others are not loaded (RTLD_NOLOAD)."""
+    for lib in sorted(pathlib.Path(unzipdir).rglob("binaries/linux64/*.so")):
+        try:
+            handle = ctypes.CDLL(str(lib), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+        except OSError:
+            continue  # not loaded (or not loadable): nothing to release
+        release = getattr(handle, "finalizePythonInterpreter", None)
+        if release is not None:
+            release.restype = None
+            release.argtypes = []
+            release()
+
+
 def simulate(fmu, out, stop, step, assignments):
     md = read_model_description(fmu)
     names = [v.name for v in outputs(md)]
@@ -56,15 +89,20 @@ def simulate(fmu, out, stop, step, assignments):
     for a in assignments:
         k, v = a.split("=", 1)
         start_values[k] = parse_value(v)
-    result = simulate_fmu(
-        fmu,
-        start_time=0.0,
-        stop_time=float(stop),
-        output_interval=float(step),
-        start_values=start_values,
-        output=names,
-        fmi_type="CoSimulation",
-    )
+    # Unzipped here, not by simulate_fmu, so that the libraries' paths still
+    # exist for release_pythonfmu_state.
+    with tempfile.TemporaryDirectory() as unzipdir:
+        extract(fmu, unzipdir)
+        result = simulate_fmu(
+            unzipdir,
+            start_time=0.0,
+            stop_time=float(stop),
+            output_interval=float(step),
+            start_values=start_values,
+            output=names,
+            fmi_type="CoSimulation",
+        )
+        release_pythonfmu_state(unzipdir)
     write_csv(result, names, out)
     print(f"simulate_fmu: {len(result)} rows, {len(names)} outputs")
 
