@@ -126,7 +126,9 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   as fast as on sessions 5–9's AVX2 EPYC (filterpy 92–95 µs against 164–174 µs): the
   sweep's tiles and the panel products now use 8-row AVX-512 registers there, bit for
   bit, and the step went from 6.39 µs (session 9's code on this machine) to about 6.0–6.3
-  µs, 15× filterpy; the 20× goal needs about 4.6 µs here. There are no hardware counters
+  µs, 15× filterpy; the 20× goal needs about 4.6 µs here. Session 11 gave some of it
+  back for correctness: the update's second sweep (see the profile notes) costs 115.6k →
+  123.3k instructions (+6.7 %) and about 5 % of the time. There are no hardware counters
   in this VM and valgrind runs only the AVX2 code, so the rate is an estimate: session 9's
   code (its own kernels AVX2 only) did its 117k instructions in 6.39 µs, about 18 per ns,
   which suggests the step is not waiting on memory and what is left is the amount of
@@ -213,7 +215,20 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
   3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
   times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 10 ran on an AMD EPYC of family 26 (Zen 5) with AVX-512; sessions 5–9 had an
+PROFILE_NOTES = """Session 11 (same Zen 5 machine): the modal back end's fused step now forms P⁻ with the
+predict's sweep, takes U = P⁻ Hᵀ from it by the panel product and runs the Joseph update
+as a second pass of the same tiled sweep, whose chain per entry starts from P⁻ (the
+"plain" mode). Before, U came from the old P and the update's 2m terms were appended to
+the predict's sweep, one sweep fewer; that U was not the product with the P⁻ the sweep
+rounds, and at 128 elements the filter diverged ("What is left"). Now the fused and the
+separate path run the same kernels on the same operands, bit for bit
+(`ekf/tests/modal_fused_step.rs`, `ekf/tests/modal_fine_mesh.rs`). Cost on the paper step:
+about 5 % (interleaved runs of `modal_step_profile paper modal 30`, 5 of each build on a
+loaded machine: 7.32–7.49 µs against 6.81–7.26 µs). At 128 elements the separate path
+also got cheaper (it used the structured back end's update and a faer product for U):
+about 8 ms a step instead of 11–15 ms in a temporary example.
+
+Session 10 ran on an AMD EPYC of family 26 (Zen 5) with AVX-512; sessions 5–9 had an
 AVX2 EPYC. Valgrind reports no AVX-512, so the callgrind counts here are of the AVX2 code
 and unchanged; the times are this machine's. EKF, modal back end, bit for bit
 (`ekf/examples/process_digest` prints the digests of session 9's code in all four
