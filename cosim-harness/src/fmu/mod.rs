@@ -43,6 +43,10 @@ pub struct Fmu {
     description: Description,
     by_name: HashMap<String, usize>,
     import: Arc<Fmi2Import>,
+    /// The shared libraries of an FMU that needs libpython (its own binary,
+    /// those of FMUs it holds), whose pythonfmu state is released at exit
+    /// ([`python::finalize_at_exit`]); empty for other FMUs.
+    python_libraries: Vec<PathBuf>,
 }
 
 impl std::fmt::Debug for Fmu {
@@ -144,11 +148,13 @@ impl Fmu {
             Some(py) => py || python::made_by_pythonfmu(description.generation_tool.as_deref()),
             None => python::needs_libpython(description.generation_tool.as_deref(), dir.path()),
         };
+        let mut python_libraries = Vec::new();
         if needs_libpython {
             python::ensure_libpython().map_err(|reason| HarnessError::Python {
                 path: path.clone(),
                 reason,
             })?;
+            python_libraries = python::shared_libraries(dir.path(), 0);
         }
         let clean = description::sanitise(&xml).map_err(|reason| HarnessError::BadModelDescription {
             path: path.clone(),
@@ -170,6 +176,7 @@ impl Fmu {
             description,
             by_name,
             import: Arc::new(import),
+            python_libraries,
         })
     }
 
@@ -230,12 +237,15 @@ impl Fmu {
             })?;
         let mark = logs::mark();
         let uri = self.import.canonical_resource_path_string();
-        let raw = raw::RawInstance::instantiate(binding, name, &self.description.model.guid, &uri, logging_on)
-            .map_err(|reason| HarnessError::Instantiate {
-                instance: name.to_owned(),
-                path: self.path.clone(),
-                messages: format!("{reason}; {}", logs::summary_since(name, mark)),
-            })?;
+        let raw = raw::RawInstance::instantiate(binding, name, &self.description.model.guid, &uri, logging_on);
+        // After the libraries were loaded, and whether or not the instance
+        // was made (pythonfmu makes its state before the instance).
+        python::finalize_at_exit(&self.python_libraries);
+        let raw = raw.map_err(|reason| HarnessError::Instantiate {
+            instance: name.to_owned(),
+            path: self.path.clone(),
+            messages: format!("{reason}; {}", logs::summary_since(name, mark)),
+        })?;
         Ok(Slave {
             raw,
             import: Arc::clone(&self.import),

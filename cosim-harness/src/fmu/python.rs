@@ -23,18 +23,34 @@
 //! The library is loaded once per process and never unloaded: CPython
 //! cannot be unloaded safely.
 //!
+//! pythonfmu 0.7.0's binary also has a use-after-free at process exit,
+//! which [`finalize_at_exit`] works around (see there).
+//!
 //! This module is one of the two places of the crate with `unsafe` code
 //! (loading foreign code; the other is none: FMU calls go through the `fmi`
 //! crate's safe API).
 
 #![allow(unsafe_code)]
 
+use std::os::raw::c_int;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
 
 static INTERPRETER: Mutex<Option<PathBuf>> = Mutex::new(None);
 static LOADED: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+/// The `finalizePythonInterpreter` of every loaded pythonfmu library (one
+/// per loaded copy: each copy has its own `pyState`), in load order.
+static FINALIZERS: Mutex<Vec<extern "C" fn()>> = Mutex::new(Vec::new());
+
+/// `dlopen` flag: return the handle of a library already loaded, load
+/// nothing (glibc's and musl's value; the harness loads linux64 binaries
+/// only).
+const RTLD_NOLOAD: c_int = 0x4;
+
+unsafe extern "C" {
+    fn atexit(callback: extern "C" fn()) -> c_int;
+}
 
 /// Sets the Python interpreter whose libpython is loaded for pythonfmu FMUs
 /// (takes effect if no libpython was loaded yet).
@@ -71,7 +87,7 @@ pub fn names_py_initialize(unpacked: &Path) -> bool {
 }
 
 /// The `.so` files under `dir`, at most 8 levels deep.
-fn shared_libraries(dir: &Path, depth: usize) -> Vec<PathBuf> {
+pub(crate) fn shared_libraries(dir: &Path, depth: usize) -> Vec<PathBuf> {
     let mut out = Vec::new();
     if depth > 8 {
         return out;
@@ -111,6 +127,82 @@ pub fn ensure_libpython() -> Result<PathBuf, String> {
             Ok(path)
         })
         .clone()
+}
+
+/// Releases the interpreter state of every pythonfmu library among
+/// `libraries` that is loaded, at process exit and before the library's own
+/// exit handlers run. Call it after an instance was made (a container FMU
+/// loads the pythonfmu binaries it holds in `fmi2Instantiate`); libraries
+/// that are not loaded, or that do not export `finalizePythonInterpreter`,
+/// are passed over.
+///
+/// Why: pythonfmu 0.7.0 (`PySlaveInstance.cpp`) keeps a global
+/// `std::shared_ptr<PyState> pyState`, made by the first `fmi2Instantiate`.
+/// Its destructor is a `__cxa_atexit` handler registered when the library
+/// is loaded; after it, `_dl_fini` runs the library's destructor
+/// `onLibraryUnload`, whose `finalizePythonInterpreter()` assigns
+/// `pyState = nullptr` to the destroyed shared_ptr: an atomic decrement
+/// inside the freed 128-byte control block, which now and then makes glibc
+/// abort ("corrupted double-linked list"; docs/reliability.md). Valgrind
+/// showed it in our own processes too ("Invalid read of size 4 … in
+/// finalizePythonInterpreter … 8 bytes inside a block of size 128 free'd").
+/// The library is NODELETE (STB_GNU_UNIQUE symbols), so both handlers
+/// always run at exit. Here the library's `finalizePythonInterpreter` is
+/// remembered and an `atexit` handler is registered *after* the library
+/// was loaded; exit handlers run in reverse order of registration, so ours
+/// runs first, while `pyState` is alive, and calls every remembered
+/// function in reverse load order. The library's two handlers then find a
+/// null pointer. Releasing the state finalizes the interpreter (if this
+/// copy started it), even with instances still alive (they hold no
+/// reference to it; valgrind shows the block freed at exit either way):
+/// that is what the library's own handler does anyway, and nothing calls
+/// into an instance after exit began.
+/// The library is kept loaded for the life of the process (a handle to it
+/// is leaked), so the remembered pointers stay valid. The first copy is
+/// resident anyway (NODELETE); a further copy (each [`Fmu::load`] unpacks
+/// a new one) would otherwise be unloaded, cleanly, when its last instance
+/// goes, and now stays: some 350 kB each.
+///
+/// [`Fmu::load`]: crate::Fmu::load
+pub fn finalize_at_exit(libraries: &[PathBuf]) {
+    for lib in libraries {
+        // SAFETY: with RTLD_NOLOAD, dlopen loads nothing and runs no code:
+        // it only returns (and counts) a handle of a library already
+        // loaded, or fails.
+        let Ok(handle) =
+            (unsafe { libloading::os::unix::Library::open(Some(lib), libloading::os::unix::RTLD_LAZY | RTLD_NOLOAD) })
+        else {
+            continue;
+        };
+        // SAFETY: pythonfmu declares it `extern "C" void
+        // finalizePythonInterpreter()`.
+        let finalize: extern "C" fn() = match unsafe { handle.get::<extern "C" fn()>(b"finalizePythonInterpreter\0") } {
+            Ok(f) => *f,
+            Err(_) => continue,
+        };
+        let mut finalizers = FINALIZERS.lock().unwrap_or_else(|e| e.into_inner());
+        if finalizers.iter().any(|&f| std::ptr::fn_addr_eq(f, finalize)) {
+            continue; // known; dropping `handle` gives back its count
+        }
+        // Registered once per library, after it was loaded: the last one
+        // registered runs first and releases them all.
+        // SAFETY: `finalize_pythonfmu_libraries` is a plain function that
+        // does not unwind.
+        if unsafe { atexit(finalize_pythonfmu_libraries) } != 0 {
+            continue; // cannot be registered: leave the library as it is
+        }
+        finalizers.push(finalize);
+        // The library stays loaded until the process ends.
+        std::mem::forget(handle);
+    }
+}
+
+/// The `atexit` handler of [`finalize_at_exit`].
+extern "C" fn finalize_pythonfmu_libraries() {
+    let finalizers = std::mem::take(&mut *FINALIZERS.lock().unwrap_or_else(|e| e.into_inner()));
+    for finalize in finalizers.into_iter().rev() {
+        finalize();
+    }
 }
 
 fn locate() -> Result<PathBuf, String> {
