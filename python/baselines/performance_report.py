@@ -128,7 +128,7 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   bit, and the step went from 6.39 µs (session 9's code on this machine) to about 6.0–6.3
   µs, 15× filterpy; the 20× goal needs about 4.6 µs here. Session 11 gave some of it
   back for correctness: the update's second sweep (see the profile notes) costs 115.6k →
-  123.3k instructions (+6.7 %) and about 5 % of the time. There are no hardware counters
+  123.3k instructions (+6.7 %) and 1–5 % of the time. There are no hardware counters
   in this VM and valgrind runs only the AVX2 code, so the rate is an estimate: session 9's
   code (its own kernels AVX2 only) did its 117k instructions in 6.39 µs, about 18 per ns,
   which suggests the step is not waiting on memory and what is left is the amount of
@@ -223,8 +223,10 @@ the predict's sweep, one sweep fewer; that U was not the product with the P⁻ t
 rounds, and at 128 elements the filter diverged ("What is left"). Now the fused and the
 separate path run the same kernels on the same operands, bit for bit
 (`ekf/tests/modal_fused_step.rs`, `ekf/tests/modal_fine_mesh.rs`). Cost on the paper step:
-about 5 % (interleaved runs of `modal_step_profile paper modal 30`, 5 of each build on a
-loaded machine: 7.32–7.49 µs against 6.81–7.26 µs). At 128 elements the separate path
+123.3k against 115.6k instructions (callgrind, +6.7 %); in time 1–5 % (interleaved runs
+of `modal_step_profile paper modal 30` against session 10's build: 7.32–7.49 µs against
+6.81–7.26 µs, 5 each, on a loaded machine; later, on a slower but quiet one, medians 8.75
+against 8.65 µs, 6 each). At 128 elements the separate path
 also got cheaper (it used the structured back end's update and a faer product for U):
 about 8 ms a step instead of 11–15 ms in a temporary example.
 
