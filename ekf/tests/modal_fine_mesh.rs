@@ -15,42 +15,12 @@
 //! separate predict and update at every step.
 
 use ekf::samples::{ImplicitForm, ModalRotorProblem, implicit_rotor_problem, simulate_implicit};
-use ekf::{Backend, Ekf, Jacobian, LuKind, ModalBackend, Observation, StepStatus};
+use ekf::{Ekf, LuKind, ModalBackend, StepStatus};
 use nalgebra::DMatrix;
+mod common;
+use common::Unfused;
 
 const STEPS: usize = 60;
-
-/// `ModalBackend` without its fused path (the trait's default
-/// `prior_cross_covariance` returns `false`), as in `modal_fused_step.rs`.
-#[derive(Debug, Default)]
-struct Unfused(ModalBackend);
-
-impl Backend for Unfused {
-    fn name(&self) -> String {
-        "modal-unfused".into()
-    }
-    fn prepare(&mut self, n: usize, m: usize) {
-        self.0.prepare(n, m)
-    }
-    fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-        self.0.predict_covariance(p, f, q, out)
-    }
-    fn cross_covariance(&mut self, p: &DMatrix<f64>, h: Observation<'_>, u: &mut DMatrix<f64>) {
-        self.0.cross_covariance(p, h, u)
-    }
-    fn joseph_update(
-        &mut self,
-        p: &DMatrix<f64>,
-        h: Observation<'_>,
-        k: &DMatrix<f64>,
-        r: &DMatrix<f64>,
-        u: &DMatrix<f64>,
-        s: &DMatrix<f64>,
-        out: &mut DMatrix<f64>,
-    ) {
-        self.0.joseph_update(p, h, k, r, u, s, out)
-    }
-}
 
 fn bits(m: &DMatrix<f64>) -> Vec<u64> {
     m.iter().map(|x| x.to_bits()).collect()

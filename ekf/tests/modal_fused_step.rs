@@ -17,47 +17,12 @@
 //! and at 128 elements the difference made the fused filter diverge:
 //! `modal_fine_mesh.rs`.)
 
-use ekf::{
-    Backend, ContactForceEstimator, Coordinates, EstimatorSettings, Jacobian, ModalBackend, Observation, StepStatus,
-};
-use nalgebra::DMatrix;
+use ekf::{ContactForceEstimator, Coordinates, EstimatorSettings, ModalBackend, StepStatus};
 mod common;
-use common::{paper_rotor as rotor, paper_truth_to_0_8s as truth};
+use common::{Unfused, paper_rotor as rotor, paper_truth_to_0_8s as truth};
 
 /// Samples compared: to 0.8 s, 137 ms into the rub.
 const END: usize = 800;
-
-/// `ModalBackend` without its fused path (the trait's default
-/// `prior_cross_covariance` returns `false`).
-#[derive(Debug, Default)]
-struct Unfused(ModalBackend);
-
-impl Backend for Unfused {
-    fn name(&self) -> String {
-        "modal-unfused".into()
-    }
-    fn prepare(&mut self, n: usize, m: usize) {
-        self.0.prepare(n, m)
-    }
-    fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-        self.0.predict_covariance(p, f, q, out)
-    }
-    fn cross_covariance(&mut self, p: &DMatrix<f64>, h: Observation<'_>, u: &mut DMatrix<f64>) {
-        self.0.cross_covariance(p, h, u)
-    }
-    fn joseph_update(
-        &mut self,
-        p: &DMatrix<f64>,
-        h: Observation<'_>,
-        k: &DMatrix<f64>,
-        r: &DMatrix<f64>,
-        u: &DMatrix<f64>,
-        s: &DMatrix<f64>,
-        out: &mut DMatrix<f64>,
-    ) {
-        self.0.joseph_update(p, h, k, r, u, s, out)
-    }
-}
 
 fn nis(s: &StepStatus) -> Option<f64> {
     match s {

@@ -2,7 +2,10 @@
 #![allow(dead_code)]
 
 use ekf::samples::{BilinearProcess, JacobianForm, RandomProblem};
-use ekf::{Backend, Ekf, FilterSetup, LinearMeasurement, MeasurementModel, SelectionMeasurement};
+use ekf::{
+    Backend, Ekf, FilterSetup, Jacobian, LinearMeasurement, MeasurementModel, ModalBackend, Observation,
+    SelectionMeasurement,
+};
 use nalgebra::{DMatrix, DVector};
 use rotor_model::{Rotor, TruthSettings, presets};
 use std::sync::OnceLock;
@@ -120,4 +123,37 @@ pub fn paper_truth_to_0_8s() -> &'static TruthRun {
         )
         .unwrap()
     })
+}
+
+/// `ModalBackend` without its fused path (the trait's default
+/// `prior_cross_covariance` returns `false`): `Ekf::step` on it takes the
+/// separate predict and update (`modal_fused_step.rs`, `modal_fine_mesh.rs`).
+#[derive(Debug, Default)]
+pub struct Unfused(pub ModalBackend);
+
+impl Backend for Unfused {
+    fn name(&self) -> String {
+        "modal-unfused".into()
+    }
+    fn prepare(&mut self, n: usize, m: usize) {
+        self.0.prepare(n, m)
+    }
+    fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+        self.0.predict_covariance(p, f, q, out)
+    }
+    fn cross_covariance(&mut self, p: &DMatrix<f64>, h: Observation<'_>, u: &mut DMatrix<f64>) {
+        self.0.cross_covariance(p, h, u)
+    }
+    fn joseph_update(
+        &mut self,
+        p: &DMatrix<f64>,
+        h: Observation<'_>,
+        k: &DMatrix<f64>,
+        r: &DMatrix<f64>,
+        u: &DMatrix<f64>,
+        s: &DMatrix<f64>,
+        out: &mut DMatrix<f64>,
+    ) {
+        self.0.joseph_update(p, h, k, r, u, s, out)
+    }
 }
