@@ -150,7 +150,8 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   step, in time 3.3–3.7× (session 8's runs): it executes about 12 instructions per ns
   against the paper step's 9–10, its extra work being long vectorised loops. Its largest items now are the back end's low-rank set-up
   `Y = P R`, `Rᵀ Y`, `Z` (≈ 140k, fixed by the rank-20 compressed factor), the sweep with 48
-  rank terms (≈ 118k) and the 20 sub-steps' propagation (≈ 114k).
+  rank terms (≈ 118k; since session 11 two sweeps, 40 predict terms and then 8 update
+  terms) and the 20 sub-steps' propagation (≈ 114k).
 - Truth ≥ 50× numpy and ≥ 20 run-ups/s: both met on session 10's Zen 5 machine (AVX-512,
   where the Modal kernels' 8-row chunks fill one register; run-ups 36–40 per second, the
   truth 53–56× numpy), and on sessions 8–9's AVX2 EPYC 50× was met by 6.6 % and 20
