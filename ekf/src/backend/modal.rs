@@ -207,16 +207,6 @@ impl BlockDiagonalMatrix {
         }
     }
 
-    /// `out ← Λᵀ x` (`O(n b̄)`).
-    pub fn mul_transpose_vec(&self, x: &[f64], out: &mut [f64]) {
-        for (s, b) in &self.blocks {
-            let l = b.nrows();
-            for c in 0..l {
-                out[s + c] = b.column(c).iter().zip(&x[*s..s + l]).map(|(a, v)| a * v).sum();
-            }
-        }
-    }
-
     /// `blockdiag(Λ, I_k)`: `k` more 1 × 1 identity blocks (the augmented
     /// parameters).
     pub fn with_identity(&self, k: usize) -> BlockDiagonalMatrix {
@@ -1172,9 +1162,9 @@ pub struct ModalBackend {
     ht: Option<Transposed>,
     /// The fused step's `P⁻` (formed by the first sweep).
     prior: DMatrix<f64>,
-    /// The update's rank terms `[K | V]` and `[V | K]` (`n × 2m`).
-    update_left: DMatrix<f64>,
-    update_right: DMatrix<f64>,
+    /// The update's rank terms `[K | V | K]` (`n × 3m`; `A = [K | V]`,
+    /// `B = [V | K]`).
+    update_terms: DMatrix<f64>,
 }
 
 /// `Hᵀ` (`n × m`, column major) for the panel product `U = P⁻ Hᵀ`, with
@@ -1194,39 +1184,36 @@ impl Transposed {
     }
 }
 
-/// `out ← P⁻ + lower(A Bᵀ)` mirrored, `A = [K | V]`, `B = [V | K]`,
+/// `out ← P⁻ + lower(A Bᵀ)` mirrored, `A = [K | V]`, `B = [V | K]` (both
+/// read from one buffer `terms = [K | V | K]`),
 /// `V = K S / 2 - U`: the rank-`2m` Joseph form `(I - K H) P⁻ (I - K H)ᵀ
 /// + K R Kᵀ` expanded with `U = P⁻ Hᵀ` and `S = H U + R` (it does not use
 /// `H` itself), by the sweep of [`LowerSweep`] in its `plain` mode (the
 /// chain of each entry starts from `P⁻`). Returns whether every entry of
 /// `out` is finite.
-#[allow(clippy::too_many_arguments)]
 fn joseph_sweep(
     prior: &DMatrix<f64>,
     gain: &DMatrix<f64>,
     u: &DMatrix<f64>,
     s: &DMatrix<f64>,
-    left: &mut DMatrix<f64>,
-    right: &mut DMatrix<f64>,
+    terms: &mut DMatrix<f64>,
     out: &mut DMatrix<f64>,
 ) -> bool {
     let (n, m) = gain.shape();
-    if left.shape() != (n, 2 * m) {
-        *left = DMatrix::zeros(n, 2 * m);
-        *right = DMatrix::zeros(n, 2 * m);
+    if terms.shape() != (n, 3 * m) {
+        *terms = DMatrix::zeros(n, 3 * m);
     }
-    let (ls, rs) = (left.as_mut_slice(), right.as_mut_slice());
+    let ts = terms.as_mut_slice();
+    ts[..m * n].copy_from_slice(gain.as_slice());
     pulp::Arch::new().dispatch(JosephTerms {
-        v: &mut rs[..m * n],
+        v: &mut ts[m * n..2 * m * n],
         k: gain.as_slice(),
         u: u.as_slice(),
         s,
         n,
     });
-    rs[m * n..].copy_from_slice(gain.as_slice());
-    ls[..m * n].copy_from_slice(gain.as_slice());
-    ls[m * n..].copy_from_slice(&rs[..m * n]);
-    let pm = prior.as_slice();
+    ts[2 * m * n..].copy_from_slice(gain.as_slice());
+    let (ts, pm) = (terms.as_slice(), prior.as_slice());
     // `diag`, `sub`, `sup` and `q` are not read in the plain mode
     let inputs = SweepInputs {
         plain: true,
@@ -1235,8 +1222,8 @@ fn joseph_sweep(
         sup: &pm[..n],
         w: pm,
         q: pm,
-        a: left.as_slice(),
-        b: right.as_slice(),
+        a: &ts[..2 * m * n],
+        b: &ts[m * n..],
         n,
     };
     lower_sweep(inputs, out.as_mut_slice())
@@ -1412,8 +1399,7 @@ impl Backend for ModalBackend {
         self.fallback.prepare(n, m);
         self.h = vec![0.0; (n + 2) * n];
         self.prior = DMatrix::zeros(n, n);
-        self.update_left = DMatrix::zeros(n, 2 * m);
-        self.update_right = DMatrix::zeros(n, 2 * m);
+        self.update_terms = DMatrix::zeros(n, 3 * m);
     }
 
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
@@ -1444,7 +1430,7 @@ impl Backend for ModalBackend {
         out: &mut DMatrix<f64>,
     ) {
         // the filter checks `out` itself on this path (`Ekf::update`)
-        let _finite = joseph_sweep(p, k, u, s, &mut self.update_left, &mut self.update_right, out);
+        let _finite = joseph_sweep(p, k, u, s, &mut self.update_terms, out);
     }
 
     /// For [`Jacobian::BlockLowRank`] and a dense `H`: `P⁻` by the predict's
@@ -1500,15 +1486,7 @@ impl Backend for ModalBackend {
                 std::mem::swap(out, &mut self.prior);
                 true
             }
-            Some(UpdateTerms { gain, u, s, .. }) => joseph_sweep(
-                &self.prior,
-                gain,
-                u,
-                s,
-                &mut self.update_left,
-                &mut self.update_right,
-                out,
-            ),
+            Some(UpdateTerms { gain, u, s, .. }) => joseph_sweep(&self.prior, gain, u, s, &mut self.update_terms, out),
         }
     }
 }
