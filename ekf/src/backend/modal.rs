@@ -71,6 +71,56 @@ pub struct BlockDiagonalMatrix {
     /// `diag` with 1 on the rows of blocks larger than 2: the modal
     /// sweep's diagonal, whose `W` holds `Λ W` on those rows.
     diag_sweep: Vec<f64>,
+    /// The blocks larger than 2 in the layouts of the sweep's products.
+    big: Vec<BigBlock>,
+    /// `coupled[i]`: the number of rows before `i` with `sub` or `sup`
+    /// non-zero (length `n + 1`), so that the sweep tells a run of rows
+    /// without neighbours in `O(1)`.
+    coupled: Vec<u32>,
+}
+
+/// `c[i]` = the number of rows `r < i` with `sub[r] ≠ 0` or `sup[r] ≠ 0`.
+fn coupled_prefix(sub: &[f64], sup: &[f64]) -> Vec<u32> {
+    let mut c = Vec::with_capacity(sub.len() + 1);
+    c.push(0u32);
+    for (l, u) in sub.iter().zip(sup) {
+        let last = *c.last().expect("not empty");
+        c.push(last + u32::from(*l != 0.0 || *u != 0.0));
+    }
+    c
+}
+
+/// A block `Λ_J` larger than 2 of a [`BlockDiagonalMatrix`], laid out for
+/// [`big_columns`] and [`big_rows`].
+#[derive(Debug, Clone, PartialEq)]
+struct BigBlock {
+    /// First index `s` and size `l`.
+    start: usize,
+    len: usize,
+    /// `Λ_Jᵀ`, column major (`l × l`: column `c` is row `c` of the block).
+    transposed: Vec<f64>,
+    /// The block's columns, each padded with zeros to `rows` entries
+    /// (`l` rounded up to a multiple of 4).
+    padded: Vec<f64>,
+    rows: usize,
+}
+
+impl BigBlock {
+    fn new(start: usize, b: &DMatrix<f64>) -> Self {
+        let len = b.nrows();
+        let rows = len.div_ceil(4) * 4;
+        let mut padded = vec![0.0; rows * len];
+        for (k, col) in b.column_iter().enumerate() {
+            padded[k * rows..k * rows + len].copy_from_slice(col.as_slice());
+        }
+        Self {
+            start,
+            len,
+            transposed: b.transpose().as_slice().to_vec(),
+            padded,
+            rows,
+        }
+    }
 }
 
 impl BlockDiagonalMatrix {
@@ -125,6 +175,12 @@ impl BlockDiagonalMatrix {
         for (s, b) in placed.iter().filter(|(_, b)| b.nrows() > SMALL) {
             diag_sweep[*s..s + b.nrows()].fill(1.0);
         }
+        let big = placed
+            .iter()
+            .filter(|(_, b)| b.nrows() > SMALL)
+            .map(|(s, b)| BigBlock::new(*s, b))
+            .collect();
+        let coupled = coupled_prefix(&sub, &sup);
         Ok(Self {
             n,
             blocks: placed,
@@ -132,6 +188,8 @@ impl BlockDiagonalMatrix {
             sub,
             sup,
             diag_sweep,
+            big,
+            coupled,
         })
     }
 
@@ -324,7 +382,9 @@ impl pulp::WithSimd for TriLeft<'_> {
 /// there, so `T W` is `Λ P Λᵀ` on every row.
 ///
 /// Each entry is one chain of fused multiply–adds,
-/// `fma(u, W[i+1], fma(l, W[i-1], fma(d, W[i], Q)))` then `fma(A[i, c], B[j, c], ·)`
+/// `fma(u, W[i+1], fma(l, W[i-1], fma(d, W[i], Q)))` (only
+/// `fma(d, W[i], Q)` on a row with `l = u = 0`, which differs from the
+/// full chain only in the sign of a zero) then `fma(A[i, c], B[j, c], ·)`
 /// for `c = 0, 1, …`, accumulated in registers for up to 32 rows and stored
 /// once into the lower half and once, transposed, into the upper half (so
 /// the result is exactly symmetric without a mirror pass). A column's rows
@@ -340,12 +400,14 @@ struct LowerSweep<'a> {
 /// The read-only operands of [`LowerSweep`]. With `plain`, the chain of
 /// an entry starts from `w[j n + i]` (`w` an unpadded `n × n` matrix, the
 /// update's `P⁻`) instead of `d W[i] + l W[i-1] + u W[i+1] + Q`, and
-/// `diag`, `sub`, `sup` and `q` are not read.
+/// `diag`, `sub`, `sup`, `coupled` and `q` are not read. `coupled` is the
+/// prefix count of [`coupled_prefix`] (length `n + 1`).
 struct SweepInputs<'a> {
     plain: bool,
     diag: &'a [f64],
     sub: &'a [f64],
     sup: &'a [f64],
+    coupled: &'a [u32],
     w: &'a [f64],
     q: &'a [f64],
     a: &'a [f64],
@@ -475,7 +537,13 @@ fn sweep_rows<const R: usize>(sw: &SweepInputs<'_>, j: usize, i0: usize, out: &m
             arr::<R>(sw.w, j * ld + i0 + 2),
         );
         for t in 0..R {
-            acc[t] = u[t].mul_add(wp[t], l[t].mul_add(wm[t], d[t].mul_add(w0[t], q[t])));
+            let y = d[t].mul_add(w0[t], q[t]);
+            // a row without neighbours skips their two (zero) terms
+            acc[t] = if l[t] == 0.0 && u[t] == 0.0 {
+                y
+            } else {
+                u[t].mul_add(wp[t], l[t].mul_add(wm[t], y))
+            };
         }
     }
     for (ac, bc) in sw.a.chunks_exact(n).zip(sw.b.chunks_exact(n)) {
@@ -520,7 +588,7 @@ struct TileSweep<'a> {
 
 #[cfg(target_arch = "x86_64")]
 mod tile {
-    use core::arch::x86_64::__m256d;
+    use core::arch::x86_64::{__m256d, _CMP_NEQ_OQ};
     use pulp::bytemuck::cast;
     use pulp::x86::V3;
 
@@ -534,6 +602,7 @@ mod tile {
         pub(super) diag: &'a [f64],
         pub(super) sub: &'a [f64],
         pub(super) sup: &'a [f64],
+        pub(super) coupled: &'a [u32],
         pub(super) w: [&'a [f64]; 4],
         pub(super) q: [&'a [f64]; 4],
         pub(super) a: &'a [f64],
@@ -544,21 +613,33 @@ mod tile {
     /// Four consecutive slices of length `len` from `start`.
     #[inline(always)]
     pub(super) fn four(v: &[f64], start: usize, len: usize) -> [&[f64]; 4] {
-        let v = &v[start..start + 4 * len];
-        let (c0, v) = v.split_at(len);
-        let (c1, v) = v.split_at(len);
-        let (c2, v) = v.split_at(len);
-        [c0, c1, c2, &v[..len]]
+        four_ld(v, start, len, len)
+    }
+
+    /// Four slices of length `len ≤ ld`, at `start + t ld` (`t < 4`).
+    #[inline(always)]
+    pub(super) fn four_ld(v: &[f64], start: usize, ld: usize, len: usize) -> [&[f64]; 4] {
+        let v = &v[start..start + 3 * ld + len];
+        let (c0, v) = v.split_at(ld);
+        let (c1, v) = v.split_at(ld);
+        let (c2, v) = v.split_at(ld);
+        [&c0[..len], &c1[..len], &c2[..len], &v[..len]]
     }
 
     /// As [`four`], mutable.
     #[inline(always)]
     pub(super) fn four_mut(v: &mut [f64], start: usize, len: usize) -> [&mut [f64]; 4] {
-        let v = &mut v[start..start + 4 * len];
-        let (c0, v) = v.split_at_mut(len);
-        let (c1, v) = v.split_at_mut(len);
-        let (c2, v) = v.split_at_mut(len);
-        [c0, c1, c2, &mut v[..len]]
+        four_mut_ld(v, start, len, len)
+    }
+
+    /// As [`four_ld`], mutable.
+    #[inline(always)]
+    pub(super) fn four_mut_ld(v: &mut [f64], start: usize, ld: usize, len: usize) -> [&mut [f64]; 4] {
+        let v = &mut v[start..start + 3 * ld + len];
+        let (c0, v) = v.split_at_mut(ld);
+        let (c1, v) = v.split_at_mut(ld);
+        let (c2, v) = v.split_at_mut(ld);
+        [&mut c0[..len], &mut c1[..len], &mut c2[..len], &mut v[..len]]
     }
 
     #[inline(always)]
@@ -609,6 +690,8 @@ mod tile {
         fn store(self, v: &mut [f64], at: usize, x: Self::V);
         /// `a b + c`, rounded once.
         fn fmadd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+        /// Lane by lane, `full` where `l ≠ 0` or `u ≠ 0`, otherwise `plain`.
+        fn select_coupled(self, l: Self::V, u: Self::V, full: Self::V, plain: Self::V) -> Self::V;
     }
 
     impl Reg for V3 {
@@ -634,6 +717,15 @@ mod tile {
         fn fmadd(self, a: __m256d, b: __m256d, c: __m256d) -> __m256d {
             self.fma._mm256_fmadd_pd(a, b, c)
         }
+        #[inline(always)]
+        fn select_coupled(self, l: __m256d, u: __m256d, full: __m256d, plain: __m256d) -> __m256d {
+            let (avx, zero) = (self.avx, self.avx._mm256_setzero_pd());
+            let m = avx._mm256_or_pd(
+                avx._mm256_cmp_pd::<_CMP_NEQ_OQ>(l, zero),
+                avx._mm256_cmp_pd::<_CMP_NEQ_OQ>(u, zero),
+            );
+            avx._mm256_blendv_pd(plain, full, m)
+        }
     }
 
     /// Entries `(i0 + L v + t, j0 + c)`, `v < V`, `t < L = R::LANES`,
@@ -652,22 +744,39 @@ mod tile {
             }
         } else {
             let rows = i0..i0 + lanes * V;
+            let alone = g.coupled[i0 + lanes * V] == g.coupled[i0];
             let (dg, lo, up) = (&g.diag[rows.clone()], &g.sub[rows.clone()], &g.sup[rows]);
-            let (mut d, mut l, mut u) = ([zero; V], [zero; V], [zero; V]);
+            let mut d = [zero; V];
             for v in 0..V {
                 d[v] = r.load(dg, lanes * v);
-                l[v] = r.load(lo, lanes * v);
-                u[v] = r.load(up, lanes * v);
             }
-            for (c, accc) in acc.iter_mut().enumerate() {
-                // padded column: W[i, j] at 1 + i, so wc[t] = W[i0 - 1 + t, j]
-                let wc = &g.w[c][i0..i0 + lanes * V + 2];
-                let qc = &g.q[c][i0..i0 + lanes * V];
-                for (v, x) in accc.iter_mut().enumerate() {
-                    let at = lanes * v;
-                    let (wm, w0, wp) = (r.load(wc, at), r.load(wc, at + 1), r.load(wc, at + 2));
-                    let y = r.fmadd(d[v], w0, r.load(qc, at));
-                    *x = r.fmadd(u[v], wp, r.fmadd(l[v], wm, y));
+            if alone {
+                // no row has a neighbour: `fma(d, W[i], Q)` only
+                for (c, accc) in acc.iter_mut().enumerate() {
+                    let wc = &g.w[c][i0 + 1..i0 + 1 + lanes * V];
+                    let qc = &g.q[c][i0..i0 + lanes * V];
+                    for (v, x) in accc.iter_mut().enumerate() {
+                        let at = lanes * v;
+                        *x = r.fmadd(d[v], r.load(wc, at), r.load(qc, at));
+                    }
+                }
+            } else {
+                let (mut l, mut u) = ([zero; V], [zero; V]);
+                for v in 0..V {
+                    l[v] = r.load(lo, lanes * v);
+                    u[v] = r.load(up, lanes * v);
+                }
+                for (c, accc) in acc.iter_mut().enumerate() {
+                    // padded column: W[i, j] at 1 + i, so wc[t] = W[i0 - 1 + t, j]
+                    let wc = &g.w[c][i0..i0 + lanes * V + 2];
+                    let qc = &g.q[c][i0..i0 + lanes * V];
+                    for (v, x) in accc.iter_mut().enumerate() {
+                        let at = lanes * v;
+                        let (wm, w0, wp) = (r.load(wc, at), r.load(wc, at + 1), r.load(wc, at + 2));
+                        let y = r.fmadd(d[v], w0, r.load(qc, at));
+                        let full = r.fmadd(u[v], wp, r.fmadd(l[v], wm, y));
+                        *x = r.select_coupled(l[v], u[v], full, y);
+                    }
                 }
             }
         }
@@ -778,27 +887,42 @@ mod tile {
         }
     }
 
+    /// Rows `r0 .. r1` (`r1 - r0 ≥ 4`) of `out ← A g` for 4 columns `g`
+    /// of coefficients of the columns `cols` of `A` (each indexed by row,
+    /// one per entry of a `g` column): tiles of 8 or 4 rows, the last 1–3
+    /// rows as a 4-row tile ending at row `r1 - 1` (recomputing the same
+    /// values).
+    #[inline(always)]
+    pub(super) fn rows_product(
+        simd: V3,
+        cols: core::slice::ChunksExact<'_, f64>,
+        g: &[&[f64]; 4],
+        r0: usize,
+        r1: usize,
+        out: &mut [&mut [f64]; 4],
+    ) {
+        assert!(r1 >= r0 + 4, "at least 4 rows");
+        let mut i = r0;
+        while i + 8 <= r1 {
+            panel_rows::<V3, 2>(simd, cols.clone(), g, i, out);
+            i += 8;
+        }
+        if i + 4 <= r1 {
+            panel_rows::<V3, 1>(simd, cols.clone(), g, i, out);
+            i += 4;
+        }
+        if i < r1 {
+            panel_rows::<V3, 1>(simd, cols, g, r1 - 4, out);
+        }
+    }
+
     /// `out ← P G` (`P` `n × n`, `G` and `out` `n × c`, column major, `c` a
-    /// multiple of 4, `n ≥ 4`): tiles of 8 or 4 rows by 4 columns in
-    /// registers, the last 1–3 rows as a 4-row tile ending at row `n - 1`.
+    /// multiple of 4, `n ≥ 4`) by [`rows_product`].
     #[inline(always)]
     pub(super) fn panel_product(simd: V3, p: &[f64], g: &[f64], out: &mut [f64], n: usize) {
         let cols = p[..n * n].chunks_exact(n);
         for (gc, oc) in g.chunks_exact(4 * n).zip(out.chunks_exact_mut(4 * n)) {
-            let g4 = four(gc, 0, n);
-            let mut o4 = four_mut(oc, 0, n);
-            let mut i = 0;
-            while i + 8 <= n {
-                panel_rows::<V3, 2>(simd, cols.clone(), &g4, i, &mut o4);
-                i += 8;
-            }
-            if i + 4 <= n {
-                panel_rows::<V3, 1>(simd, cols.clone(), &g4, i, &mut o4);
-                i += 4;
-            }
-            if i < n {
-                panel_rows::<V3, 1>(simd, cols.clone(), &g4, n - 4, &mut o4);
-            }
+            rows_product(simd, cols.clone(), &four(gc, 0, n), 0, n, &mut four_mut(oc, 0, n));
         }
     }
 }
@@ -877,6 +1001,7 @@ impl TileSweep<'_> {
                 plain: inputs.plain,
                 j0,
                 diag: &inputs.diag[..n],
+                coupled: inputs.coupled,
                 sub: &inputs.sub[..n],
                 sup: &inputs.sup[..n],
                 w: tile::four(inputs.w, j0 * ld, ld),
@@ -924,9 +1049,9 @@ impl TileSweep<'_> {
 /// two 4-lane halves of each register, transposed by [`tile::transpose`].
 #[cfg(target_arch = "x86_64")]
 mod wide {
-    use core::arch::x86_64::{__m256d, __m512d};
+    use core::arch::x86_64::{__m256d, __m512d, _CMP_NEQ_OQ};
     use pulp::bytemuck::cast;
-    use pulp::x86::{V3, V4};
+    use pulp::x86::V4;
 
     use super::tile::{self, Group, Reg, compute, panel_rows};
 
@@ -961,6 +1086,12 @@ mod wide {
         #[inline(always)]
         fn fmadd(self, a: __m512d, b: __m512d, c: __m512d) -> __m512d {
             self.avx512f._mm512_fmadd_pd(a, b, c)
+        }
+        #[inline(always)]
+        fn select_coupled(self, l: __m512d, u: __m512d, full: __m512d, plain: __m512d) -> __m512d {
+            let (f, zero) = (self.avx512f, self.avx512f._mm512_setzero_pd());
+            let m = f._mm512_cmp_pd_mask::<_CMP_NEQ_OQ>(l, zero) | f._mm512_cmp_pd_mask::<_CMP_NEQ_OQ>(u, zero);
+            f._mm512_mask_blend_pd(m, plain, full)
         }
     }
 
@@ -1008,29 +1139,44 @@ mod wide {
         }
     }
 
-    /// As [`tile::panel_product`] (`n ≥ 8`), in tiles of 16 or 8 rows, the
-    /// last 5–7 rows as an 8-row tile ending at row `n - 1`, 1–4 rows in
-    /// AVX2 registers.
+    /// As [`tile::rows_product`], in tiles of 16 or 8 rows, the last 5–7
+    /// rows as an 8-row tile ending at row `r1 - 1` (if there are 8 rows),
+    /// 1–4 rows (or 4–7 rows in all) by [`tile::rows_product`].
+    #[inline(always)]
+    pub(super) fn rows_product(
+        simd: V4,
+        cols: core::slice::ChunksExact<'_, f64>,
+        g: &[&[f64]; 4],
+        r0: usize,
+        r1: usize,
+        out: &mut [&mut [f64]; 4],
+    ) {
+        assert!(r1 >= r0 + 4, "at least 4 rows");
+        let mut i = r0;
+        while i + 16 <= r1 {
+            panel_rows::<V4, 2>(simd, cols.clone(), g, i, out);
+            i += 16;
+        }
+        if i + 8 <= r1 {
+            panel_rows::<V4, 1>(simd, cols.clone(), g, i, out);
+            i += 8;
+        }
+        let rest = r1 - i;
+        if rest > 4 && r1 - r0 >= 8 {
+            panel_rows::<V4, 1>(simd, cols, g, r1 - 8, out);
+        } else if rest > 0 {
+            let from = if rest >= 4 { i } else { r1 - 4 };
+            tile::rows_product(*simd, cols, g, from, r1, out);
+        }
+    }
+
+    /// As [`tile::panel_product`], by [`rows_product`].
     #[inline(always)]
     pub(super) fn panel_product(simd: V4, p: &[f64], g: &[f64], out: &mut [f64], n: usize) {
         let cols = p[..n * n].chunks_exact(n);
         for (gc, oc) in g.chunks_exact(4 * n).zip(out.chunks_exact_mut(4 * n)) {
             let g4 = tile::four(gc, 0, n);
-            let mut o4 = tile::four_mut(oc, 0, n);
-            let mut i = 0;
-            while i + 16 <= n {
-                panel_rows::<V4, 2>(simd, cols.clone(), &g4, i, &mut o4);
-                i += 16;
-            }
-            if i + 8 <= n {
-                panel_rows::<V4, 1>(simd, cols.clone(), &g4, i, &mut o4);
-                i += 8;
-            }
-            if n - i > 4 {
-                panel_rows::<V4, 1>(simd, cols.clone(), &g4, n - 8, &mut o4);
-            } else if i < n {
-                panel_rows::<V3, 1>(*simd, cols.clone(), &g4, n - 4, &mut o4);
-            }
+            rows_product(simd, cols.clone(), &g4, 0, n, &mut tile::four_mut(oc, 0, n));
         }
     }
 }
@@ -1097,6 +1243,155 @@ impl pulp::WithSimd for RightTranspose<'_> {
                 _ => {}
             }
         }
+    }
+}
+
+/// The first columns of the 4-column groups that cover `0 .. c` (`c ≥ 4`):
+/// `0, 4, 8, …`, the last one `c - 4` (overlapping the one before it).
+fn group_starts(c: usize) -> impl Iterator<Item = usize> {
+    (0..c).step_by(4).map(move |j| j.min(c - 4))
+}
+
+/// The instruction sets of the register-tile kernels of the big blocks,
+/// best first (the unit tests run each one this CPU has).
+#[derive(Clone, Copy)]
+enum Isa {
+    #[cfg(target_arch = "x86_64")]
+    Avx512(pulp::x86::V4),
+    #[cfg(target_arch = "x86_64")]
+    Avx2(pulp::x86::V3),
+    /// faer's `matmul`.
+    Faer,
+}
+
+impl std::fmt::Debug for Isa {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512(_) => "avx512",
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2(_) => "avx2",
+            Isa::Faer => "faer",
+        })
+    }
+}
+
+impl Isa {
+    fn best() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V4::try_new() {
+            return Isa::Avx512(simd);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            return Isa::Avx2(simd);
+        }
+        Isa::Faer
+    }
+}
+
+/// `W[r0 .. n, J] ← P[r0 .. n, J] Λ_Jᵀ` for a big block `J = s .. s + l`
+/// (`W` padded as in [`LowerSweep`], `r0 = s - 1`: the lower half reads
+/// no row above the block's first minus one). Each entry is one chain of
+/// FMAs over `k = 0 … l - 1` from 0: by [`tile::rows_product`] in
+/// register tiles where `isa` has them and `l ≥ 4`, otherwise by faer,
+/// whose kernel sums the same chain at these sizes (unit test
+/// `big_block_products_equal_faer`).
+fn big_columns(isa: Isa, p: &[f64], blk: &BigBlock, w: &mut [f64], n: usize) {
+    let (s, l, ld) = (blk.start, blk.len, n + 2);
+    let r0 = s.saturating_sub(1);
+    let cols = p[s * n..(s + l) * n].chunks_exact(n);
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512(simd) if l >= 4 => simd.vectorize(
+            #[inline(always)]
+            || {
+                for c0 in group_starts(l) {
+                    let g4 = tile::four(&blk.transposed, c0 * l, l);
+                    let mut o4 = tile::four_mut_ld(&mut w[s * ld + 1..], c0 * ld, ld, n);
+                    wide::rows_product(simd, cols.clone(), &g4, r0, n, &mut o4);
+                }
+            },
+        ),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2(simd) if l >= 4 => simd.vectorize(
+            #[inline(always)]
+            || {
+                for c0 in group_starts(l) {
+                    let g4 = tile::four(&blk.transposed, c0 * l, l);
+                    let mut o4 = tile::four_mut_ld(&mut w[s * ld + 1..], c0 * ld, ld, n);
+                    tile::rows_product(simd, cols.clone(), &g4, r0, n, &mut o4);
+                }
+            },
+        ),
+        _ => {
+            let pv = MatRef::from_column_major_slice(p, n, n);
+            let bv = MatRef::from_column_major_slice(&blk.transposed, l, l);
+            let wv = MatMut::from_column_major_slice_with_stride_mut(&mut w[1..], n, n, ld);
+            matmul(
+                wv.submatrix_mut(r0, s, n - r0, l),
+                Accum::Replace,
+                pv.submatrix(r0, s, n - r0, l),
+                bv,
+                1.0,
+                Par::Seq,
+            );
+        }
+    }
+}
+
+/// The rows of a big block `I = s .. s + l`: `W[I, 0 .. s + l] ←
+/// Λ_I W[I, 0 .. s + l]` (the columns the lower half reads), through
+/// `panel`. Each entry is one chain of FMAs over `k` from 0: by
+/// [`tile::rows_product`] on the block's zero-padded columns where `isa`
+/// has register tiles and `s + l ≥ 4`, otherwise by faer (the same values:
+/// unit test `big_block_products_equal_faer`).
+fn big_rows(isa: Isa, blk: &BigBlock, w: &mut [f64], panel: &mut Vec<f64>, n: usize) {
+    let (s, l, ld, rows) = (blk.start, blk.len, n + 2, blk.rows);
+    let c = s + l;
+    if panel.len() < rows * c {
+        panel.resize(rows * c, 0.0);
+    }
+    let cols = blk.padded.chunks_exact(rows);
+    let wr = &w[1 + s..];
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512(simd) if c >= 4 => simd.vectorize(
+            #[inline(always)]
+            || {
+                for j0 in group_starts(c) {
+                    let g4 = tile::four_ld(wr, j0 * ld, ld, l);
+                    let mut o4 = tile::four_mut(panel, j0 * rows, rows);
+                    wide::rows_product(simd, cols.clone(), &g4, 0, rows, &mut o4);
+                }
+            },
+        ),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2(simd) if c >= 4 => simd.vectorize(
+            #[inline(always)]
+            || {
+                for j0 in group_starts(c) {
+                    let g4 = tile::four_ld(wr, j0 * ld, ld, l);
+                    let mut o4 = tile::four_mut(panel, j0 * rows, rows);
+                    tile::rows_product(simd, cols.clone(), &g4, 0, rows, &mut o4);
+                }
+            },
+        ),
+        _ => {
+            let bv = MatRef::from_column_major_slice(&blk.padded, rows, l).subrows(0, l);
+            let wv = MatRef::from_column_major_slice_with_stride(&w[1..], n, n, ld);
+            matmul(
+                MatMut::from_column_major_slice_with_stride_mut(&mut panel[..rows * c], l, c, rows),
+                Accum::Replace,
+                bv,
+                wv.submatrix(s, 0, l, c),
+                1.0,
+                Par::Seq,
+            );
+        }
+    }
+    for j in 0..c {
+        w[j * ld + 1 + s..j * ld + 1 + s + l].copy_from_slice(&panel[j * rows..j * rows + l]);
     }
 }
 
@@ -1220,6 +1515,7 @@ fn joseph_sweep(
         diag: &pm[..n],
         sub: &pm[..n],
         sup: &pm[..n],
+        coupled: &[],
         w: pm,
         q: pm,
         a: &ts[..2 * m * n],
@@ -1322,49 +1618,19 @@ impl ModalBackend {
             w: &mut self.h,
             n,
         });
-        // W[:, J] = P[:, J] Λ_Jᵀ for the big blocks, rows s - 1 .. n only
-        // (the lower half reads no row above the block's first minus one)
-        let pv = MatRef::from_column_major_slice(p.as_slice(), n, n);
-        for (s, b) in base.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
-            let (s, l) = (*s, b.nrows());
-            let r0 = s.saturating_sub(1);
-            let bv = MatRef::from_column_major_slice(b.as_slice(), l, l);
-            let wv = MatMut::from_column_major_slice_with_stride_mut(&mut self.h[1..], n, n, ld);
-            matmul(
-                wv.submatrix_mut(r0, s, n - r0, l),
-                Accum::Replace,
-                pv.submatrix(r0, s, n - r0, l),
-                bv.transpose(),
-                1.0,
-                Par::Seq,
-            );
+        let isa = Isa::best();
+        for blk in &base.big {
+            big_columns(isa, p.as_slice(), blk, &mut self.h, n);
         }
-        // rows of the big blocks: W[I, 0..s+l] ← Λ_I W[I, 0..s+l] (the
-        // columns the lower half reads), through a small panel
-        for (s, b) in base.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
-            let (s, l) = (*s, b.nrows());
-            if self.panel.len() < l * (s + l) {
-                self.panel.resize(l * (s + l), 0.0);
-            }
-            let bv = MatRef::from_column_major_slice(b.as_slice(), l, l);
-            let wv = MatRef::from_column_major_slice_with_stride(&self.h[1..], n, n, ld);
-            matmul(
-                MatMut::from_column_major_slice_mut(&mut self.panel[..l * (s + l)], l, s + l),
-                Accum::Replace,
-                bv,
-                wv.submatrix(s, 0, l, s + l),
-                1.0,
-                Par::Seq,
-            );
-            for j in 0..s + l {
-                self.h[j * ld + 1 + s..j * ld + 1 + s + l].copy_from_slice(&self.panel[j * l..(j + 1) * l]);
-            }
+        for blk in &base.big {
+            big_rows(isa, blk, &mut self.h, &mut self.panel, n);
         }
         let inputs = SweepInputs {
             plain: false,
             diag: &base.diag_sweep,
             sub: &base.sub,
             sup: &base.sup,
+            coupled: &base.coupled,
             w: &self.h,
             q: q.as_slice(),
             a: &self.left.as_slice()[..n * k],
@@ -1637,7 +1903,12 @@ mod tests {
     /// remainder `n mod 4`, the sizes where the last group has fewer than 4
     /// rows below its diagonal tile, and 0, 3 and 16 rank terms, in both
     /// modes: equal bit for bit (the same chain of fused multiply–adds per
-    /// entry), and every entry of both halves written. In the plain mode
+    /// entry), and every entry of both halves written. The tridiagonal has
+    /// neighbours on two rows in three, or only on rows 5, 6 and `n - 2`
+    /// (so that tiles of rows without neighbours, which skip their terms,
+    /// meet tiles with some); `Λ` has zeros on its diagonal and `Q` exact
+    /// zeros of both signs, so that some chains are `-0`, whose sign a
+    /// term `fma(0, W, -0)` would change. In the plain mode
     /// the column sweep against the chain written out,
     /// `fma(A[i, k-1], B[j, k-1], … fma(A[i, 0], B[j, 0], P⁻[i, j]))`, on
     /// both halves.
@@ -1649,14 +1920,17 @@ mod tests {
             eprintln!("no AVX2/FMA: the tiled sweep is not used here");
             return;
         }
-        for (n, plain) in (1..=17)
+        for (n, plain) in (1usize..=17)
             .chain([20, 21, 24, 27, 28, 31, 74])
             .flat_map(|n| [(n, false), (n, true)])
         {
-            for k in [0usize, 3, 16] {
-                let diag: Vec<f64> = (0..n).map(|i| v(i, 0, 0.1)).collect();
-                let sub: Vec<f64> = (0..n).map(|i| if i % 3 == 1 { v(i, 1, 0.2) } else { 0.0 }).collect();
-                let sup: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { v(i, 2, 0.3) } else { 0.0 }).collect();
+            for (k, sparse) in [0usize, 3, 16].into_iter().flat_map(|k| [(k, false), (k, true)]) {
+                let has = |i: usize, r: usize| if sparse { [5, 6, n.saturating_sub(2)].contains(&i) } else { i % 3 == r };
+                // zero on some rows, so that `fma(d, W, Q)` is ±0 where `Q` is
+                let diag: Vec<f64> = (0..n).map(|i| if i % 5 == 2 { 0.0 } else { v(i, 0, 0.1) }).collect();
+                let sub: Vec<f64> = (0..n).map(|i| if has(i, 1) { v(i, 1, 0.2) } else { 0.0 }).collect();
+                let sup: Vec<f64> = (0..n).map(|i| if has(i, 0) { v(i, 2, 0.3) } else { 0.0 }).collect();
+                let coupled = coupled_prefix(&sub, &sup);
                 let ld = if plain { n } else { n + 2 };
                 let w: Vec<f64> = (0..ld * n)
                     .map(|x| {
@@ -1668,7 +1942,13 @@ mod tests {
                         }
                     })
                     .collect();
-                let q: Vec<f64> = (0..n * n).map(|x| v(x % n, x / n, 0.5)).collect();
+                let q: Vec<f64> = (0..n * n)
+                    .map(|x| match x % 7 {
+                        0 => -0.0,
+                        1 => 0.0,
+                        _ => v(x % n, x / n, 0.5),
+                    })
+                    .collect();
                 let a: Vec<f64> = (0..n * k).map(|x| v(x % n, x / n, 0.6)).collect();
                 let b: Vec<f64> = (0..n * k).map(|x| v(x % n, x / n, 0.7)).collect();
                 let inputs = || SweepInputs {
@@ -1676,6 +1956,7 @@ mod tests {
                     diag: &diag,
                     sub: &sub,
                     sup: &sup,
+                    coupled: &coupled,
                     w: &w,
                     q: &q,
                     a: &a,
@@ -1707,7 +1988,7 @@ mod tests {
                         assert_eq!(
                             g.to_bits(),
                             w.to_bits(),
-                            "{name}, plain {plain}, n {n}, k {k}, entry ({i}, {j})"
+                            "{name}, plain {plain}, sparse {sparse}, n {n}, k {k}, entry ({i}, {j})"
                         );
                     }
                 }
@@ -1740,6 +2021,7 @@ mod tests {
             let diag: Vec<f64> = (0..n).map(|i| v(i, 0, 0.1)).collect();
             let sub: Vec<f64> = (0..n).map(|i| if i % 3 == 1 { v(i, 1, 0.2) } else { 0.0 }).collect();
             let sup: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { v(i, 2, 0.3) } else { 0.0 }).collect();
+            let coupled = coupled_prefix(&sub, &sup);
             let w0: Vec<f64> = (0..ld * n)
                 .map(|x| {
                     let (j, i) = (x / ld, x % ld);
@@ -1770,6 +2052,7 @@ mod tests {
                         diag: &diag,
                         sub: &sub,
                         sup: &sup,
+                        coupled: &coupled,
                         w: &w,
                         q: &q,
                         a: &a,
@@ -1797,6 +2080,73 @@ mod tests {
             non_finite > 100 && finite > 10,
             "both cases exercised: {non_finite}, {finite}"
         );
+    }
+
+    /// The big blocks' products in register tiles against faer's `matmul`,
+    /// bit for bit: `W[s-1.., J] = P[s-1.., J] Λ_Jᵀ` ([`big_columns`]) and
+    /// `W[I, ..s+l] ← Λ_I W[I, ..s+l]` ([`big_rows`]), for blocks of 3 (faer
+    /// on every path), 4, 5, 9 and 10 at the start, in the middle and at
+    /// the end, on every instruction set this CPU has.
+    #[test]
+    fn big_block_products_equal_faer() {
+        let mut isas = Vec::new();
+        #[cfg(target_arch = "x86_64")]
+        {
+            if let Some(simd) = pulp::x86::V4::try_new() {
+                isas.push(Isa::Avx512(simd));
+            }
+            if let Some(simd) = pulp::x86::V3::try_new() {
+                isas.push(Isa::Avx2(simd));
+            }
+        }
+        if isas.is_empty() {
+            eprintln!("no AVX2/FMA: only faer runs the big blocks here");
+            return;
+        }
+        for sizes in [
+            vec![10usize, 1, 2, 9, 1],
+            vec![1, 2, 1, 4, 1, 1, 5, 2, 3],
+            vec![2, 1, 1, 1, 1, 2, 1, 1, 1, 1, 1, 1, 10, 1, 1, 9],
+            vec![4],
+        ] {
+            let blocks = sizes
+                .iter()
+                .enumerate()
+                .map(|(b, &l)| DMatrix::from_fn(l, l, |i, j| v(i + b, j, 0.3)))
+                .collect();
+            let base = BlockDiagonalMatrix::new(blocks).unwrap();
+            let n = base.dim();
+            let ld = n + 2;
+            let a = DMatrix::from_fn(n, n, |i, j| v(i, j, 0.5));
+            let p = &a * a.transpose();
+            let w0: Vec<f64> = (0..ld * n).map(|x| v(x % ld, x / ld, 0.9)).collect();
+            for blk in &base.big {
+                let (mut want_c, mut want_r) = (w0.clone(), w0.clone());
+                let mut panel = Vec::new();
+                big_columns(Isa::Faer, p.as_slice(), blk, &mut want_c, n);
+                big_rows(Isa::Faer, blk, &mut want_r, &mut panel, n);
+                for &isa in &isas {
+                    let (mut got_c, mut got_r) = (w0.clone(), w0.clone());
+                    big_columns(isa, p.as_slice(), blk, &mut got_c, n);
+                    big_rows(isa, blk, &mut got_r, &mut panel, n);
+                    for (what, got, want) in [("columns", &got_c, &want_c), ("rows", &got_r, &want_r)] {
+                        for (x, (g, w)) in got.iter().zip(want).enumerate() {
+                            assert_eq!(
+                                g.to_bits(),
+                                w.to_bits(),
+                                "{isa:?} {what}, sizes {sizes:?}, block at {} of {}: W[{}, {}]",
+                                blk.start,
+                                blk.len,
+                                x % ld,
+                                x / ld
+                            );
+                        }
+                    }
+                    assert_ne!(got_c, w0, "columns written");
+                    assert_ne!(got_r, w0, "rows written");
+                }
+            }
+        }
     }
 
     /// The panel product `P G` against faer's `matmul`, bit for bit, for
