@@ -1390,8 +1390,23 @@ fn big_rows(isa: Isa, blk: &BigBlock, w: &mut [f64], panel: &mut Vec<f64>, n: us
             );
         }
     }
-    for j in 0..c {
-        w[j * ld + 1 + s..j * ld + 1 + s + l].copy_from_slice(&panel[j * rows..j * rows + l]);
+    for (j, src) in panel[..rows * c].chunks_exact(rows).enumerate() {
+        copy_short(&mut w[j * ld + 1 + s..j * ld + 1 + s + l], &src[..l]);
+    }
+}
+
+/// `dst ← src` for short slices, in pieces of 8, 4 and 1 (a call of
+/// `memcpy` per short column costs more than the copy).
+#[inline(always)]
+fn copy_short(dst: &mut [f64], src: &[f64]) {
+    let mut d = dst.chunks_exact_mut(8);
+    let mut s = src.chunks_exact(8);
+    for (d, s) in d.by_ref().zip(s.by_ref()) {
+        let x: [f64; 8] = s.try_into().expect("8 entries");
+        d.copy_from_slice(&x);
+    }
+    for (d, s) in d.into_remainder().iter_mut().zip(s.remainder()) {
+        *d = *s;
     }
 }
 
