@@ -17,13 +17,15 @@
 //! Z  = Λ Y + L (Rᵀ Y) / 2            n × r,  O(n (b + r))
 //! F P Fᵀ = Λ P Λᵀ + L Zᵀ + Z Lᵀ      a rank-2r update: n² r for the lower half
 //! Λ P Λᵀ = Λ W,  W = P Λᵀ            W: 2 × 2 blocks combine two columns of P,
-//!                                    big blocks are one faer product each
+//!                                    big blocks are a register-tile product each
 //! ```
 //!
 //! so no `n × n` matrix is multiplied by another: `O(n² (r + b̄))` with `b̄`
 //! the mean block size seen by a row, instead of the `3 n³` of a dense
 //! predict. The rows of `W` of the blocks larger than 2 are replaced by
-//! `Λ_I W[I, :]`; then `Λ W` is tridiagonal-times-`W` on every row, and one
+//! `Λ_I W[I, :]` ([`big_columns`], [`big_rows`]); then `Λ W` is
+//! tridiagonal-times-`W` on every row (on a run of rows without
+//! neighbours, the diagonal term only), and one
 //! sweep over the lower half adds `Q` and the rank terms and writes both
 //! halves: in tiles of 4 columns with the mirror transposed in registers
 //! where AVX2 and FMA are available ([`TileSweep`]), otherwise column by
@@ -747,8 +749,8 @@ mod tile {
             let alone = g.coupled[i0 + lanes * V] == g.coupled[i0];
             let (dg, lo, up) = (&g.diag[rows.clone()], &g.sub[rows.clone()], &g.sup[rows]);
             let mut d = [zero; V];
-            for v in 0..V {
-                d[v] = r.load(dg, lanes * v);
+            for (v, x) in d.iter_mut().enumerate() {
+                *x = r.load(dg, lanes * v);
             }
             if alone {
                 // no row has a neighbour: `fma(d, W[i], Q)` only
@@ -1605,8 +1607,8 @@ impl ModalBackend {
 
     /// `out ← Λ P Λᵀ + Q + left[:, ..k] right[:, ..k]ᵀ`, exactly
     /// symmetric: `W = P Λᵀ` (vectorised column operations for the blocks
-    /// of size ≤ 2, one faer product per larger block), the rows of the
-    /// larger blocks replaced by `Λ_I W[I, :]` (one faer product each), then
+    /// of size ≤ 2, [`big_columns`] for each larger block), the rows of the
+    /// larger blocks replaced by `Λ_I W[I, :]` ([`big_rows`]), then
     /// one sweep over the lower half that writes both halves
     /// ([`LowerSweep`]). Returns whether every entry of `out` is finite.
     fn sweep(
@@ -1940,7 +1942,13 @@ mod tests {
             .flat_map(|n| [(n, false), (n, true)])
         {
             for (k, sparse) in [0usize, 3, 16].into_iter().flat_map(|k| [(k, false), (k, true)]) {
-                let has = |i: usize, r: usize| if sparse { [5, 6, n.saturating_sub(2)].contains(&i) } else { i % 3 == r };
+                let has = |i: usize, r: usize| {
+                    if sparse {
+                        [5, 6, n.saturating_sub(2)].contains(&i)
+                    } else {
+                        i % 3 == r
+                    }
+                };
                 // zero on some rows, so that `fma(d, W, Q)` is ±0 where `Q` is
                 let diag: Vec<f64> = (0..n).map(|i| if i % 5 == 2 { 0.0 } else { v(i, 0, 0.1) }).collect();
                 let sub: Vec<f64> = (0..n).map(|i| if has(i, 1) { v(i, 1, 0.2) } else { 0.0 }).collect();
@@ -2100,8 +2108,9 @@ mod tests {
     /// The big blocks' products in register tiles against faer's `matmul`,
     /// bit for bit: `W[s-1.., J] = P[s-1.., J] Λ_Jᵀ` ([`big_columns`]) and
     /// `W[I, ..s+l] ← Λ_I W[I, ..s+l]` ([`big_rows`]), for blocks of 3 (faer
-    /// on every path), 4, 5, 9 and 10 at the start, in the middle and at
-    /// the end, on every instruction set this CPU has.
+    /// on every path), 4, 5, 9 and 10 (the paper's) at the start, in the
+    /// middle and at the end, 33, 40 and 301 (the 128-element mesh's
+    /// largest), on every instruction set this CPU has.
     #[test]
     fn big_block_products_equal_faer() {
         let mut isas = Vec::new();
@@ -2123,6 +2132,8 @@ mod tests {
             vec![1, 2, 1, 4, 1, 1, 5, 2, 3],
             vec![2, 1, 1, 1, 1, 2, 1, 1, 1, 1, 1, 1, 10, 1, 1, 9],
             vec![4],
+            vec![1, 40, 2, 1, 33],
+            vec![1, 301, 2, 1, 5],
         ] {
             let blocks = sizes
                 .iter()
