@@ -1254,6 +1254,14 @@ fn group_starts(c: usize) -> impl Iterator<Item = usize> {
     (0..c).step_by(4).map(move |j| j.min(c - 4))
 }
 
+/// The largest block whose products [`big_columns`] and [`big_rows`] take
+/// in register tiles; larger ones go to faer, whose cache-blocked kernel is
+/// faster there (the 301-state blocks of the 128-element mesh: 6.8 ms a
+/// step against 10.0 ms in register tiles, `ekf_step/modal/128`), and sums
+/// the same chain (unit test `big_block_products_equal_faer`). The paper's
+/// blocks are 9 and 10, the finer meshes' up to 22 below 128 elements.
+const TILED_BLOCK: usize = 32;
+
 /// The instruction sets of the register-tile kernels of the big blocks,
 /// best first (the unit tests run each one this CPU has).
 #[derive(Clone, Copy)]
@@ -1635,12 +1643,13 @@ impl ModalBackend {
             w: &mut self.h,
             n,
         });
-        let isa = Isa::best();
+        let best = Isa::best();
+        let isa = |blk: &BigBlock| if blk.len <= TILED_BLOCK { best } else { Isa::Faer };
         for blk in &base.big {
-            big_columns(isa, p.as_slice(), blk, &mut self.h, n);
+            big_columns(isa(blk), p.as_slice(), blk, &mut self.h, n);
         }
         for blk in &base.big {
-            big_rows(isa, blk, &mut self.h, &mut self.panel, n);
+            big_rows(isa(blk), blk, &mut self.h, &mut self.panel, n);
         }
         let inputs = SweepInputs {
             plain: false,
