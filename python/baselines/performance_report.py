@@ -128,11 +128,27 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   bit, and the step went from 6.39 µs (session 9's code on this machine) to about 6.0–6.3
   µs, 15× filterpy; the 20× goal needs about 4.6 µs here. Session 11 gave some of it
   back for correctness: the update's second sweep (see the profile notes) costs 115.6k →
-  123.3k instructions (+6.7 %) and 1–5 % of the time. There are no hardware counters
+  123.3k instructions (+6.7 %) and 1–5 % of the time. Session 12 took about 4–6 % off
+  (interleaved runs; the big blocks' products in register tiles, the neighbour-free rows
+  of the predict's sweep: profile notes). Its two runs of this script, 40 minutes
+  apart, gave 5.4 µs against filterpy's 91.0 µs (16.8×) and 6.1 µs against 88.3 µs
+  (14.4×, the committed run) for the same code of the paper step: the machine's speed
+  for our step varies more than filterpy's, and the 20× goal needs 4.4–4.6 µs. Where the
+  time goes now (rdtsc around the back end's parts, TSC cycles at 2.6 GHz per step in
+  contact): the update's sweep ≈ 3,200–3,700, the predict's sweep ≈ 2,700–3,000, the big
+  blocks' products ≈ 2,400, `W = P Λᵀ` of the small blocks ≈ 950, `U = P⁻ Hᵀ` ≈ 1,300
+  (about the FMA rate of the machine), the low-rank set-up ≈ 1,200 (`Y = P R` 440 of
+  it), the rest of the step ≈ 2,000. The sweeps are bound by their per-entry overhead
+  (loads, stores, the mirror's transposes and stores, bounds checks), not by their FMAs
+  and not by memory: an isolated timing of the update's sweep gave 0.35 ns per lower
+  entry with its 8 rank terms and 0.21 ns with none, at every n from 40 (in L1) to 100.
+  What would remove a whole sweep (the update's terms appended to the next step's
+  predict, P⁺ kept as P⁻ plus a rank-2m term) leaves P⁺ unformed after a step, which
+  `Ekf::covariance` returns and the P-metric projection reads every step: not done.
+  There are no hardware counters
   in this VM and valgrind runs only the AVX2 code, so the rate is an estimate: session 9's
-  code (its own kernels AVX2 only) did its 117k instructions in 6.39 µs, about 18 per ns,
-  which suggests the step is not waiting on memory and what is left is the amount of
-  work. Tried and dropped in session 10: plain loops instead of the four tiny
+  code (its own kernels AVX2 only) did its 117k instructions in 6.39 µs, about 18 per ns.
+  Tried and dropped in session 10: plain loops instead of the four tiny
   faer products of the rank terms (`Rᵀ Y`, `Z`, `H [L | Z]`, `U +=`): four extra faer
   calls cost about 0.1 µs each back to back, but replacing them gained nothing measurable
   (1 %, within the noise) and would have changed the bits; and `Y = P R` (2 columns, a
@@ -216,7 +232,36 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
   3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
   times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 11 (same Zen 5 machine): the modal back end's fused step now forms P⁻ with the
+PROFILE_NOTES = """Session 12 (same Zen 5 machine), EKF paper step, modal back end, bit for bit (the
+digests of `ekf/examples/process_digest` are session 11's). Measured first with a
+temporary rdtsc instrumentation of the back end (not committed; per step in contact, TSC
+cycles at 2.6 GHz, builds run alternately): the two big blocks' products (9 and 10
+states; `P[:, J] Λ_Jᵀ` and `Λ_I W[I, :]`, four faer calls) took 2,790–2,970, more than
+`U = P⁻ Hᵀ`. Changed: (1) those products in register tiles, the panel product's kernel
+generalised to a row range (`Λ_I W[I, :]` on the block's columns padded to a multiple of
+4 rows): 2,390–2,630. faer's kernel sums the same chain at these sizes (unit test
+`big_block_products_equal_faer`, blocks of 3 to 301). Blocks above 32 stay with faer: at
+128 elements the tiles took 10.0 ms a step against faer's 6.8 ms (`ekf_step/modal/128`),
+and the first run of this script in session 12, before that threshold, had the 128-element
+goal NOT met (9.7×). (2) The predict's sweep skips the two zero neighbour terms on a run
+of rows without neighbours (68 of the 74 rows here): 3,180–3,480 → 2,720–3,010. A row
+with `l = u = 0` gets `fma(d, W, Q)` on every path (a tile with such rows among others
+blends per lane), so the tiles and the column sweep agree bit for bit, signed zeros
+included (`tile_sweep_equals_the_column_sweep` now also has rows without neighbours,
+zeros on Λ's diagonal and signed zeros in Q; it fails without the blend). (3) The big
+blocks' rows copied back in pieces of 8 instead of a `memcpy` call per 10-entry column:
+−100. In all, interleaved runs of `modal_step_profile paper modal 30` against session
+11's build: 5.48–5.96 against 5.83–6.16 µs, later on a slower machine 6.44–6.68 against
+6.78–6.94 µs (3–4 runs each), about 4–6 %. Callgrind (AVX2 code): 124.2k instructions
+against 123.3k. Tried and dropped: the mirror of an 8 × 4 tile by `unpack` and
+`permutex2var`, two rows per register (5–10 % slower in the step); the update's sweep in
+place on P⁻ (as written it is wrong: the overlapping last tile of a column recomputes rows
+it already updated; the in-place timing, in isolation, was within 7 % of the other);
+the mirror rows sliced once per tile instead of `split_at_mut` per row (−7 % with no rank
+terms, +5 % with them); the finiteness sum as `fma(x, 0, p)` instead of `p + (x − x)` (no
+change).
+
+Session 11 (same Zen 5 machine): the modal back end's fused step now forms P⁻ with the
 predict's sweep, takes U = P⁻ Hᵀ from it by the panel product and runs the Joseph update
 as a second pass of the same tiled sweep, whose chain per entry starts from P⁻ (the
 "plain" mode). Before, U came from the old P and the update's 2m terms were appended to
