@@ -130,10 +130,11 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   back for correctness: the update's second sweep (see the profile notes) costs 115.6k →
   123.3k instructions (+6.7 %) and 1–5 % of the time. Session 12 took about 4–6 % off
   (interleaved runs; the big blocks' products in register tiles, the neighbour-free rows
-  of the predict's sweep: profile notes). Its two runs of this script, 40 minutes
-  apart, gave 5.4 µs against filterpy's 91.0 µs (16.8×) and 6.1 µs against 88.3 µs
-  (14.4×, the committed run) for the same code of the paper step: the machine's speed
-  for our step varies more than filterpy's, and the 20× goal needs 4.4–4.6 µs. Where the
+  of the predict's sweep: profile notes). Its three runs of this script within 25
+  minutes gave 5.4 µs against filterpy's 91.0 µs (16.8×), 6.1 µs against 88.3 µs (14.4×)
+  and 6.1 µs against 95.4 µs (15.7×, the committed run) for the same code of the paper
+  step: the machine's speed for our step varies more than filterpy's, and the 20× goal
+  needs 4.4–4.8 µs. Where the
   time goes now (rdtsc around the back end's parts, TSC cycles at 2.6 GHz per step in
   contact): the update's sweep ≈ 3,200–3,700, the predict's sweep ≈ 2,700–3,000, the big
   blocks' products ≈ 2,400, `W = P Λᵀ` of the small blocks ≈ 950, `U = P⁻ Hᵀ` ≈ 1,300
