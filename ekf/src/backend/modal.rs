@@ -1300,6 +1300,101 @@ impl Isa {
     }
 }
 
+/// An instruction set with the register-tile [`tile::rows_product`]:
+/// AVX2 ([`tile`]) or AVX-512 ([`wide`]).
+#[cfg(target_arch = "x86_64")]
+trait Tiles: Copy {
+    /// `op()` with this instruction set's target features (`op` must be
+    /// `#[inline(always)]`).
+    fn run(self, op: impl FnOnce());
+    /// [`tile::rows_product`] in this instruction set's registers.
+    fn rows_product(
+        self,
+        cols: core::slice::ChunksExact<'_, f64>,
+        g: &[&[f64]; 4],
+        r0: usize,
+        r1: usize,
+        out: &mut [&mut [f64]; 4],
+    );
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Tiles for pulp::x86::V3 {
+    #[inline(always)]
+    fn run(self, op: impl FnOnce()) {
+        self.vectorize(op);
+    }
+    #[inline(always)]
+    fn rows_product(
+        self,
+        cols: core::slice::ChunksExact<'_, f64>,
+        g: &[&[f64]; 4],
+        r0: usize,
+        r1: usize,
+        out: &mut [&mut [f64]; 4],
+    ) {
+        tile::rows_product(self, cols, g, r0, r1, out);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Tiles for pulp::x86::V4 {
+    #[inline(always)]
+    fn run(self, op: impl FnOnce()) {
+        self.vectorize(op);
+    }
+    #[inline(always)]
+    fn rows_product(
+        self,
+        cols: core::slice::ChunksExact<'_, f64>,
+        g: &[&[f64]; 4],
+        r0: usize,
+        r1: usize,
+        out: &mut [&mut [f64]; 4],
+    ) {
+        wide::rows_product(self, cols, g, r0, r1, out);
+    }
+}
+
+/// [`big_columns`] in register tiles (`l ≥ 4`): 4-column groups of
+/// `Λ_Jᵀ`, the last one overlapping the one before.
+#[cfg(target_arch = "x86_64")]
+fn columns_in_tiles(simd: impl Tiles, p: &[f64], blk: &BigBlock, w: &mut [f64], n: usize) {
+    let (s, l, ld) = (blk.start, blk.len, n + 2);
+    let r0 = s.saturating_sub(1);
+    let cols = p[s * n..(s + l) * n].chunks_exact(n);
+    simd.run(
+        #[inline(always)]
+        || {
+            for c0 in group_starts(l) {
+                let g4 = tile::four(&blk.transposed, c0 * l, l);
+                let mut o4 = tile::four_mut_ld(&mut w[s * ld + 1..], c0 * ld, ld, n);
+                simd.rows_product(cols.clone(), &g4, r0, n, &mut o4);
+            }
+        },
+    );
+}
+
+/// [`big_rows`] in register tiles (`s + l ≥ 4`), into `panel` (at least
+/// `rows × (s + l)`): 4-column groups of `W[I, ..]`, the last one
+/// overlapping the one before.
+#[cfg(target_arch = "x86_64")]
+fn rows_in_tiles(simd: impl Tiles, blk: &BigBlock, w: &[f64], panel: &mut [f64], n: usize) {
+    let (s, l, ld, rows) = (blk.start, blk.len, n + 2, blk.rows);
+    let cols = blk.padded.chunks_exact(rows);
+    let wr = &w[1 + s..];
+    simd.run(
+        #[inline(always)]
+        || {
+            for j0 in group_starts(s + l) {
+                let g4 = tile::four_ld(wr, j0 * ld, ld, l);
+                let mut o4 = tile::four_mut(panel, j0 * rows, rows);
+                simd.rows_product(cols.clone(), &g4, 0, rows, &mut o4);
+            }
+        },
+    );
+}
+
 /// `W[r0 .. n, J] ← P[r0 .. n, J] Λ_Jᵀ` for a big block `J = s .. s + l`
 /// (`W` padded as in [`LowerSweep`], `r0 = s - 1`: the lower half reads
 /// no row above the block's first minus one). Each entry is one chain of
@@ -1310,30 +1405,11 @@ impl Isa {
 fn big_columns(isa: Isa, p: &[f64], blk: &BigBlock, w: &mut [f64], n: usize) {
     let (s, l, ld) = (blk.start, blk.len, n + 2);
     let r0 = s.saturating_sub(1);
-    let cols = p[s * n..(s + l) * n].chunks_exact(n);
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512(simd) if l >= 4 => simd.vectorize(
-            #[inline(always)]
-            || {
-                for c0 in group_starts(l) {
-                    let g4 = tile::four(&blk.transposed, c0 * l, l);
-                    let mut o4 = tile::four_mut_ld(&mut w[s * ld + 1..], c0 * ld, ld, n);
-                    wide::rows_product(simd, cols.clone(), &g4, r0, n, &mut o4);
-                }
-            },
-        ),
+        Isa::Avx512(simd) if l >= 4 => columns_in_tiles(simd, p, blk, w, n),
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2(simd) if l >= 4 => simd.vectorize(
-            #[inline(always)]
-            || {
-                for c0 in group_starts(l) {
-                    let g4 = tile::four(&blk.transposed, c0 * l, l);
-                    let mut o4 = tile::four_mut_ld(&mut w[s * ld + 1..], c0 * ld, ld, n);
-                    tile::rows_product(simd, cols.clone(), &g4, r0, n, &mut o4);
-                }
-            },
-        ),
+        Isa::Avx2(simd) if l >= 4 => columns_in_tiles(simd, p, blk, w, n),
         _ => {
             let pv = MatRef::from_column_major_slice(p, n, n);
             let bv = MatRef::from_column_major_slice(&blk.transposed, l, l);
@@ -1362,31 +1438,11 @@ fn big_rows(isa: Isa, blk: &BigBlock, w: &mut [f64], panel: &mut Vec<f64>, n: us
     if panel.len() < rows * c {
         panel.resize(rows * c, 0.0);
     }
-    let cols = blk.padded.chunks_exact(rows);
-    let wr = &w[1 + s..];
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512(simd) if c >= 4 => simd.vectorize(
-            #[inline(always)]
-            || {
-                for j0 in group_starts(c) {
-                    let g4 = tile::four_ld(wr, j0 * ld, ld, l);
-                    let mut o4 = tile::four_mut(panel, j0 * rows, rows);
-                    wide::rows_product(simd, cols.clone(), &g4, 0, rows, &mut o4);
-                }
-            },
-        ),
+        Isa::Avx512(simd) if c >= 4 => rows_in_tiles(simd, blk, w, panel, n),
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2(simd) if c >= 4 => simd.vectorize(
-            #[inline(always)]
-            || {
-                for j0 in group_starts(c) {
-                    let g4 = tile::four_ld(wr, j0 * ld, ld, l);
-                    let mut o4 = tile::four_mut(panel, j0 * rows, rows);
-                    tile::rows_product(simd, cols.clone(), &g4, 0, rows, &mut o4);
-                }
-            },
-        ),
+        Isa::Avx2(simd) if c >= 4 => rows_in_tiles(simd, blk, w, panel, n),
         _ => {
             let bv = MatRef::from_column_major_slice(&blk.padded, rows, l).subrows(0, l);
             let wv = MatRef::from_column_major_slice_with_stride(&w[1..], n, n, ld);
