@@ -17,7 +17,8 @@
 //! Z  = Λ Y + L (Rᵀ Y) / 2            n × r,  O(n (b + r))
 //! F P Fᵀ = Λ P Λᵀ + L Zᵀ + Z Lᵀ      a rank-2r update: n² r for the lower half
 //! Λ P Λᵀ = Λ W,  W = P Λᵀ            W: 2 × 2 blocks combine two columns of P,
-//!                                    big blocks are a register-tile product each
+//!                                    big blocks a register-tile product each
+//!                                    (faer's above 32 × 32)
 //! ```
 //!
 //! so no `n × n` matrix is multiplied by another: `O(n² (r + b̄))` with `b̄`
@@ -1255,9 +1256,9 @@ fn group_starts(c: usize) -> impl Iterator<Item = usize> {
 }
 
 /// The largest block whose products [`big_columns`] and [`big_rows`] take
-/// in register tiles; larger ones go to faer, whose cache-blocked kernel is
-/// faster there (the 301-state blocks of the 128-element mesh: 6.8 ms a
-/// step against 10.0 ms in register tiles, `ekf_step/modal/128`), and sums
+/// in register tiles; larger ones go to faer, whose kernel is faster there
+/// (the 301-state blocks of the 128-element mesh: 6.8 ms a step against
+/// 10.0 ms in register tiles, `ekf_step/modal/128`), and sums
 /// the same chain (unit test `big_block_products_equal_faer`). The paper's
 /// blocks are 9 and 10, the finer meshes' up to 22 below 128 elements.
 const TILED_BLOCK: usize = 32;
