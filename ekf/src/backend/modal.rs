@@ -18,7 +18,8 @@
 //! F P Fᵀ = Λ P Λᵀ + L Zᵀ + Z Lᵀ      a rank-2r update: n² r for the lower half
 //! Λ P Λᵀ = Λ W,  W = P Λᵀ            W: 2 × 2 blocks combine two columns of P,
 //!                                    big blocks a register-tile product each
-//!                                    (faer's above 32 × 32)
+//!                                    (faer's above 32 × 32; Λ_I W[I, :] in
+//!                                    place up to 16 × 16)
 //! ```
 //!
 //! so no `n × n` matrix is multiplied by another: `O(n² (r + b̄))` with `b̄`
@@ -103,7 +104,7 @@ struct BigBlock {
     /// `Λ_Jᵀ`, column major (`l × l`: column `c` is row `c` of the block).
     transposed: Vec<f64>,
     /// The block's columns, each padded with zeros to `rows` entries
-    /// (`l` rounded up to a multiple of 4).
+    /// (`l` rounded up to a multiple of 8, whole AVX-512 registers).
     padded: Vec<f64>,
     rows: usize,
 }
@@ -111,7 +112,7 @@ struct BigBlock {
 impl BigBlock {
     fn new(start: usize, b: &DMatrix<f64>) -> Self {
         let len = b.nrows();
-        let rows = len.div_ceil(4) * 4;
+        let rows = len.div_ceil(8) * 8;
         let mut padded = vec![0.0; rows * len];
         for (k, col) in b.column_iter().enumerate() {
             padded[k * rows..k * rows + len].copy_from_slice(col.as_slice());
@@ -691,6 +692,8 @@ mod tile {
         fn splat(self, x: f64) -> Self::V;
         fn load(self, v: &[f64], at: usize) -> Self::V;
         fn store(self, v: &mut [f64], at: usize, x: Self::V);
+        /// The first `v.len() < LANES` lanes of `x` into `v` ([`super::store_head`]).
+        fn store_partial(self, v: &mut [f64], x: Self::V);
         /// `a b + c`, rounded once.
         fn fmadd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V;
         /// Lane by lane, `full` where `l ≠ 0` or `u ≠ 0`, otherwise `plain`.
@@ -715,6 +718,11 @@ mod tile {
         #[inline(always)]
         fn store(self, v: &mut [f64], at: usize, x: __m256d) {
             store(v, at, x)
+        }
+        #[inline(always)]
+        fn store_partial(self, v: &mut [f64], x: __m256d) {
+            let a: [f64; 4] = cast(x);
+            super::store_head(v, &a);
         }
         #[inline(always)]
         fn fmadd(self, a: __m256d, b: __m256d, c: __m256d) -> __m256d {
@@ -886,6 +894,48 @@ mod tile {
             let oc = &mut col[i0..i0 + lanes * V];
             for (v, x) in x.iter().enumerate() {
                 r.store(oc, lanes * v, *x);
+            }
+        }
+    }
+
+    /// `x ← Λ_I x` in place for each of the `C` columns `x` of `cols`
+    /// (each of length `l`, the rows `I` of a column of `W`), with `Λ_I`
+    /// the `l × l` block held as `lam`'s columns, each zero-padded to
+    /// `rows ≥ L V` entries (`L = R::LANES`, `l ≤ L V ≤ 16`): each entry
+    /// one chain of FMAs over `k = 0 … l - 1` from 0, the block's column
+    /// `k` in `V` registers shared by the `C` columns and `x[k]` broadcast;
+    /// the last register of a column by [`super::store_head`].
+    #[inline(always)]
+    pub(super) fn block_rows<R: Reg, const V: usize, const C: usize>(
+        r: R,
+        lam: &[f64],
+        rows: usize,
+        cols: &mut [&mut [f64]; C],
+    ) {
+        let (lanes, zero) = (R::LANES, r.zero());
+        let l = cols[0].len();
+        let mut acc = [[zero; V]; C];
+        for (k, lk) in lam.chunks_exact(rows).take(l).enumerate() {
+            let lk = &lk[..lanes * V];
+            let mut a = [zero; V];
+            for (v, x) in a.iter_mut().enumerate() {
+                *x = r.load(lk, lanes * v);
+            }
+            for (accc, col) in acc.iter_mut().zip(cols.iter()) {
+                let b = r.splat(col[k]);
+                for (x, av) in accc.iter_mut().zip(&a) {
+                    *x = r.fmadd(*av, b, *x);
+                }
+            }
+        }
+        for (accc, col) in acc.iter().zip(cols.iter_mut()) {
+            for (v, x) in accc.iter().enumerate() {
+                let (lo, hi) = (lanes * v, l.min(lanes * (v + 1)));
+                if hi - lo == lanes {
+                    r.store(col, lo, *x);
+                } else if hi > lo {
+                    r.store_partial(&mut col[lo..hi], *x);
+                }
             }
         }
     }
@@ -1085,6 +1135,11 @@ mod wide {
         fn store(self, v: &mut [f64], at: usize, x: __m512d) {
             let a: [f64; 8] = cast(x);
             v[at..at + 8].copy_from_slice(&a);
+        }
+        #[inline(always)]
+        fn store_partial(self, v: &mut [f64], x: __m512d) {
+            let a: [f64; 8] = cast(x);
+            super::store_head(v, &a);
         }
         #[inline(always)]
         fn fmadd(self, a: __m512d, b: __m512d, c: __m512d) -> __m512d {
@@ -1396,6 +1451,39 @@ fn rows_in_tiles(simd: impl Tiles, blk: &BigBlock, w: &[f64], panel: &mut [f64],
     );
 }
 
+/// The largest block whose rows [`big_rows`] updates in place by
+/// [`tile::block_rows`] (the block's columns in at most 16 rows of
+/// registers); larger ones go through a panel.
+const REGISTER_BLOCK: usize = 16;
+
+/// [`big_rows`] for a block of at most [`REGISTER_BLOCK`] states, in place
+/// by [`tile::block_rows`] with `V` registers of `R::LANES` rows per
+/// column: 4 columns of `W` at a time, the last `c mod 4` one by one.
+#[cfg(target_arch = "x86_64")]
+fn rows_in_registers<R: tile::Reg + Tiles, const V: usize>(simd: R, blk: &BigBlock, w: &mut [f64], n: usize) {
+    let (s, l, ld) = (blk.start, blk.len, n + 2);
+    assert!(
+        l <= R::LANES * V && R::LANES * V <= blk.rows.min(16),
+        "block of {l} in {V} registers"
+    );
+    let (c, lam, rows) = (s + l, blk.padded.as_slice(), blk.rows);
+    let wr = &mut w[1 + s..];
+    simd.run(
+        #[inline(always)]
+        || {
+            let grouped = c / 4 * 4;
+            for j0 in (0..grouped).step_by(4) {
+                let mut four = tile::four_mut_ld(wr, j0 * ld, ld, l);
+                tile::block_rows::<R, V, 4>(simd, lam, rows, &mut four);
+            }
+            for j in grouped..c {
+                let mut one = [&mut wr[j * ld..j * ld + l]];
+                tile::block_rows::<R, V, 1>(simd, lam, rows, &mut one);
+            }
+        },
+    );
+}
+
 /// `W[r0 .. n, J] ← P[r0 .. n, J] Λ_Jᵀ` for a big block `J = s .. s + l`
 /// (`W` padded as in [`LowerSweep`], `r0 = s - 1`: the lower half reads
 /// no row above the block's first minus one). Each entry is one chain of
@@ -1428,14 +1516,35 @@ fn big_columns(isa: Isa, p: &[f64], blk: &BigBlock, w: &mut [f64], n: usize) {
 }
 
 /// The rows of a big block `I = s .. s + l`: `W[I, 0 .. s + l] ←
-/// Λ_I W[I, 0 .. s + l]` (the columns the lower half reads), through
-/// `panel`. Each entry is one chain of FMAs over `k` from 0: by
-/// [`tile::rows_product`] on the block's zero-padded columns where `isa`
-/// has register tiles and `s + l ≥ 4`, otherwise by faer (the same values:
-/// unit test `big_block_products_equal_faer`).
+/// Λ_I W[I, 0 .. s + l]` (the columns the lower half reads). Each entry is
+/// one chain of FMAs over `k` from 0, the same values on every path (unit
+/// test `big_block_products_equal_faer`):
+/// - up to [`REGISTER_BLOCK`] states, where `isa` has register tiles: in
+///   place, column by column, with the block's columns in registers
+///   ([`rows_in_registers`]);
+/// - otherwise through `panel`: by [`tile::rows_product`] on the block's
+///   zero-padded columns where `isa` has register tiles and `s + l ≥ 4`,
+///   else by faer, then copied back.
+///
+/// (The paper's blocks of 10 and 9, timed interleaved in one process:
+/// 1,310 ns a step through the panel against 860 ns in place; in place
+/// with the last entries of a column stored by [`store_head`] instead of a
+/// call of `memcpy`, 415 ns against the panel's 746 ns in a later run.)
 fn big_rows(isa: Isa, blk: &BigBlock, w: &mut [f64], panel: &mut Vec<f64>, n: usize) {
     let (s, l, ld, rows) = (blk.start, blk.len, n + 2, blk.rows);
     let c = s + l;
+    #[cfg(target_arch = "x86_64")]
+    if l <= REGISTER_BLOCK {
+        match isa {
+            Isa::Avx512(simd) if l <= 8 => return rows_in_registers::<_, 1>(simd, blk, w, n),
+            Isa::Avx512(simd) => return rows_in_registers::<_, 2>(simd, blk, w, n),
+            Isa::Avx2(simd) if l <= 4 => return rows_in_registers::<_, 1>(simd, blk, w, n),
+            Isa::Avx2(simd) if l <= 8 => return rows_in_registers::<_, 2>(simd, blk, w, n),
+            Isa::Avx2(simd) if l <= 12 => return rows_in_registers::<_, 3>(simd, blk, w, n),
+            Isa::Avx2(simd) => return rows_in_registers::<_, 4>(simd, blk, w, n),
+            Isa::Faer => {}
+        }
+    }
     if panel.len() < rows * c {
         panel.resize(rows * c, 0.0);
     }
@@ -1458,22 +1567,43 @@ fn big_rows(isa: Isa, blk: &BigBlock, w: &mut [f64], panel: &mut Vec<f64>, n: us
         }
     }
     for (j, src) in panel[..rows * c].chunks_exact(rows).enumerate() {
-        copy_short(&mut w[j * ld + 1 + s..j * ld + 1 + s + l], &src[..l]);
+        copy_short(&mut w[j * ld + 1 + s..j * ld + 1 + s + l], src);
     }
 }
 
-/// `dst ← src` for short slices, in pieces of 8, 4 and 1 (a call of
-/// `memcpy` per short column costs more than the copy).
+/// `dst ← src[..dst.len()]` for short slices, in pieces of 8 and the
+/// rest by [`store_head`] (a call of `memcpy` per short column costs more
+/// than the copy); `src` holds at least `dst.len()` rounded up to a
+/// multiple of 8 entries.
 #[inline(always)]
 fn copy_short(dst: &mut [f64], src: &[f64]) {
     let mut d = dst.chunks_exact_mut(8);
-    let mut s = src.chunks_exact(8);
-    for (d, s) in d.by_ref().zip(s.by_ref()) {
+    for (d, s) in d.by_ref().zip(src.chunks_exact(8)) {
         let x: [f64; 8] = s.try_into().expect("8 entries");
         d.copy_from_slice(&x);
     }
-    for (d, s) in d.into_remainder().iter_mut().zip(s.remainder()) {
-        *d = *s;
+    let done = dst.len() / 8 * 8;
+    if done < dst.len() {
+        let last: &[f64; 8] = src[done..done + 8].try_into().expect("8 entries");
+        store_head(&mut dst[done..], last);
+    }
+}
+
+/// `v ← a[..v.len()]` for `v.len() < N ≤ 8`, by a copy of constant
+/// length in each case (a copy of variable length compiles to a call
+/// of `memcpy`, which costs more than these few entries).
+#[inline(always)]
+fn store_head<const N: usize>(v: &mut [f64], a: &[f64; N]) {
+    match v.len() {
+        0 => {}
+        1 => v.copy_from_slice(&a[..1]),
+        2 => v.copy_from_slice(&a[..2]),
+        3 => v.copy_from_slice(&a[..3]),
+        4 => v.copy_from_slice(&a[..4]),
+        5 => v.copy_from_slice(&a[..5]),
+        6 => v.copy_from_slice(&a[..6]),
+        7 => v.copy_from_slice(&a[..7]),
+        len => unreachable!("{len} entries of a register of {N}"),
     }
 }
 
@@ -2200,6 +2330,7 @@ mod tests {
             vec![4],
             vec![1, 40, 2, 1, 33],
             vec![1, 301, 2, 1, 5],
+            vec![3, 8, 1, 12, 2, 13, 1, 16, 15, 1, 17],
         ] {
             let blocks = sizes
                 .iter()
