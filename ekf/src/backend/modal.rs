@@ -262,10 +262,22 @@ impl BlockDiagonalMatrix {
                 *y = d * x0 + lo * xm + up * xp;
             }
         }
-        for (s, b) in self.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
-            let l = b.nrows();
-            let mut dst = out.rows_mut(*s, l);
-            dst.gemv(1.0, b, &x.rows(*s, l), 0.0);
+        // the big blocks as nalgebra's `gemv` sums them (`y = b₀ x₀`, then
+        // `y += b_j x_j` column by column, plain multiplies and adds), on
+        // the padded columns without its per-column views
+        for blk in &self.big {
+            let (s, l, rows) = (blk.start, blk.len, blk.rows);
+            let (y, xb) = (&mut o[s..s + l], &xs[s..s + l]);
+            let mut cols = blk.padded.chunks_exact(rows);
+            let first = cols.next().expect("a block of at least 3");
+            for (yi, b) in y.iter_mut().zip(first) {
+                *yi = b * xb[0];
+            }
+            for (bj, xj) in cols.zip(&xb[1..]) {
+                for (yi, b) in y.iter_mut().zip(bj) {
+                    *yi += b * xj;
+                }
+            }
         }
     }
 
@@ -1618,7 +1630,8 @@ fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
 
 /// `v ← K S / 2 - U` column by column, `v[:, b] = -U[:, b] + Σ_a (S[a, b] / 2) K[:, a]`
 /// as plain multiplies and adds in that order (no FMA, so the values are
-/// those of the scalar loop on every CPU), vectorised by `pulp`.
+/// those of the scalar loop on every CPU), vectorised by `pulp`, 4 terms
+/// per pass over a column.
 struct JosephTerms<'a> {
     v: &'a mut [f64],
     k: &'a [f64],
@@ -1634,12 +1647,36 @@ impl pulp::WithSimd for JosephTerms<'_> {
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let Self { v, k, u, s, n } = self;
         let m = s.ncols();
+        let ks = |a: usize| &k[a * n..(a + 1) * n];
         for (b, (vb, ub)) in v.chunks_exact_mut(n).zip(u.chunks_exact(n)).enumerate().take(m) {
-            for (o, x) in vb.iter_mut().zip(ub) {
-                *o = -x;
+            let c = |a: usize| 0.5 * s[(a, b)];
+            // the first 4 terms in the pass that negates U, then 4 at a time
+            // (one pass over v[:, b] per 4 terms instead of per term)
+            let mut a = 0;
+            if m >= 4 {
+                let (k0, k1, k2, k3) = (ks(0), ks(1), ks(2), ks(3));
+                let (c0, c1, c2, c3) = (c(0), c(1), c(2), c(3));
+                let it = vb.iter_mut().zip(ub).zip(k0).zip(k1).zip(k2).zip(k3);
+                for (((((o, x), y0), y1), y2), y3) in it {
+                    *o = -x + c0 * y0 + c1 * y1 + c2 * y2 + c3 * y3;
+                }
+                a = 4;
+            } else {
+                for (o, x) in vb.iter_mut().zip(ub) {
+                    *o = -x;
+                }
             }
-            for (a, ka) in k.chunks_exact(n).enumerate().take(m) {
-                axpy(vb, 0.5 * s[(a, b)], ka);
+            while a + 4 <= m {
+                let (k0, k1, k2, k3) = (ks(a), ks(a + 1), ks(a + 2), ks(a + 3));
+                let (c0, c1, c2, c3) = (c(a), c(a + 1), c(a + 2), c(a + 3));
+                let it = vb.iter_mut().zip(k0).zip(k1).zip(k2).zip(k3);
+                for ((((o, y0), y1), y2), y3) in it {
+                    *o = *o + c0 * y0 + c1 * y1 + c2 * y2 + c3 * y3;
+                }
+                a += 4;
+            }
+            for a in a..m {
+                axpy(vb, c(a), ks(a));
             }
         }
     }
@@ -1746,9 +1783,13 @@ impl ModalBackend {
         let n = p.nrows();
         let r_all = values.ncols() / 2;
         // Non-zero pairs only (a model declares its largest rank and fills
-        // zeros for the terms that are absent in a step).
-        let active =
-            |c: usize| values.column(c).iter().any(|v| *v != 0.0) && values.column(r_all + c).iter().any(|v| *v != 0.0);
+        // zeros for the terms that are absent in a step). Columns as slices
+        // here and below: nalgebra's element iterators took 2 % of the
+        // paper step and 17 % of the stabilised one.
+        assert_eq!(values.nrows(), n, "low-rank values: one row per state");
+        let col = |c: usize| &values.as_slice()[c * n..(c + 1) * n];
+        let nonzero = |c: usize| col(c).iter().any(|v| *v != 0.0);
+        let active = |c: usize| nonzero(c) && nonzero(r_all + c);
         let r = (0..r_all).filter(|&c| active(c)).count();
         self.rank = r;
         // room for every pair of `values`, so that a rank that changes from
@@ -1766,9 +1807,10 @@ impl ModalBackend {
             self.ly = DMatrix::zeros(n, r);
             self.small = DMatrix::zeros(r, r);
         }
+        let (rr, left) = (self.rr.as_mut_slice(), self.left.as_mut_slice());
         for (a, c) in (0..r_all).filter(|&c| active(c)).enumerate() {
-            self.rr.column_mut(a).copy_from(&values.column(r_all + c));
-            self.left.column_mut(a).copy_from(&values.column(c));
+            rr[a * n..(a + 1) * n].copy_from_slice(col(r_all + c));
+            left[a * n..(a + 1) * n].copy_from_slice(col(c));
         }
         // Y = P R, Λ Y, Rᵀ Y
         let rv = MatRef::from_column_major_slice(self.rr.as_slice(), n, r);
@@ -1796,8 +1838,9 @@ impl ModalBackend {
                 Par::Seq,
             );
         }
-        self.right.columns_mut(0, r).copy_from(&self.left.columns(r, r));
-        self.right.columns_mut(r, r).copy_from(&self.left.columns(0, r));
+        let (left, right) = (self.left.as_slice(), self.right.as_mut_slice());
+        right[..r * n].copy_from_slice(&left[r * n..2 * r * n]);
+        right[r * n..2 * r * n].copy_from_slice(&left[..r * n]);
     }
 
     /// `out ← Λ P Λᵀ + Q + left[:, ..k] right[:, ..k]ᵀ`, exactly
@@ -2016,6 +2059,14 @@ mod tests {
         let mut yv = DVector::zeros(n);
         base.mul_vec(&xv, &mut yv);
         assert!((&yv - &dense * &xv).amax() <= 1e-15);
+        // the big blocks sum as nalgebra's `gemv`, bit for bit
+        for (s, b) in base.blocks().filter(|(_, b)| b.nrows() > SMALL) {
+            let mut want = DVector::zeros(b.nrows());
+            want.gemv(1.0, b, &xv.rows(s, b.nrows()), 0.0);
+            for (i, w) in want.iter().enumerate() {
+                assert_eq!(yv[s + i].to_bits(), w.to_bits(), "block at {s}, row {i}");
+            }
+        }
         assert_eq!(base.mul(&base).to_dense(), {
             let mut want = DMatrix::zeros(n, n);
             for (s, b) in base.blocks() {
