@@ -1682,6 +1682,45 @@ impl pulp::WithSimd for JosephTerms<'_> {
     }
 }
 
+/// `out[c]` ← whether both columns `c` and `r + c` of the `n`-row
+/// column-major `values` (`2r` columns) have an entry `≠ 0` (±0 count as
+/// zero, NaN as non-zero, as `v != 0.0`); column `r + c` is read only if
+/// column `c` is not zero. A column's test is the OR of its entries' bits
+/// without the sign bit, in lanes of 8, without an early exit.
+struct ActivePairs<'a> {
+    values: &'a [f64],
+    n: usize,
+    out: &'a mut [bool],
+}
+
+impl pulp::WithSimd for ActivePairs<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        #[inline(always)]
+        fn nonzero(col: &[f64]) -> bool {
+            let mut acc = [0u64; 8];
+            let mut chunks = col.chunks_exact(8);
+            for c in &mut chunks {
+                for (a, x) in acc.iter_mut().zip(c) {
+                    *a |= x.to_bits() << 1;
+                }
+            }
+            for (a, x) in acc.iter_mut().zip(chunks.remainder()) {
+                *a |= x.to_bits() << 1;
+            }
+            acc.iter().any(|a| *a != 0)
+        }
+        let Self { values, n, out } = self;
+        let r = out.len();
+        let col = |c: usize| &values[c * n..(c + 1) * n];
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = nonzero(col(c)) && nonzero(col(r + c));
+        }
+    }
+}
+
 /// The modal back end; see the module docs. Falls back to the structured
 /// faer back end for Jacobians that are not [`Jacobian::BlockLowRank`].
 #[derive(Debug, Clone, Default)]
@@ -1704,6 +1743,9 @@ pub struct ModalBackend {
     small: DMatrix<f64>,
     /// `Hᵀ`, kept with the `H` it was made for.
     ht: Option<Transposed>,
+    /// Per pair of the low-rank values: whether both its columns have a
+    /// non-zero entry.
+    active: Vec<bool>,
     /// The fused step's `P⁻` (formed by the first sweep).
     prior: DMatrix<f64>,
     /// The update's rank terms `[K | V | K]` (`n × 3m`; `A = [K | V]`,
@@ -1788,8 +1830,17 @@ impl ModalBackend {
         // paper step and 17 % of the stabilised one.
         assert_eq!(values.nrows(), n, "low-rank values: one row per state");
         let col = |c: usize| &values.as_slice()[c * n..(c + 1) * n];
-        let nonzero = |c: usize| col(c).iter().any(|v| *v != 0.0);
-        let active = |c: usize| nonzero(c) && nonzero(r_all + c);
+        // which pairs are non-zero, vectorised (the stabilised model leaves
+        // most of its columns zero, and `any` tested them one entry at a
+        // time: 10 % of the samples of its step)
+        self.active.resize(r_all, false);
+        pulp::Arch::new().dispatch(ActivePairs {
+            values: values.as_slice(),
+            n,
+            out: &mut self.active,
+        });
+        let flags = &self.active;
+        let active = |c: usize| flags[c];
         let r = (0..r_all).filter(|&c| active(c)).count();
         self.rank = r;
         // room for every pair of `values`, so that a rank that changes from
