@@ -134,8 +134,19 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   minutes gave 5.4 µs against filterpy's 91.0 µs (16.8×), 6.1 µs against 88.3 µs (14.4×)
   and 6.1 µs against 95.4 µs (15.7×, the committed run) for the same code of the paper
   step: the machine's speed for our step varies more than filterpy's, and the 20× goal
-  needs 4.4–4.8 µs. Where the
-  time goes now (rdtsc around the back end's parts, TSC cycles at 2.6 GHz per step in
+  needs 4.4–4.8 µs. Session 13 took about 7 % more off the paper step (the big blocks'
+  rows `Λ_I W[I, :]` in place with the block in registers, and no `memcpy` call for a
+  column's last entries) and about 11 % off the stabilised one (its low-rank set-up on
+  slices instead of nalgebra's element iterators), bit for bit: profile notes. Its three
+  runs of this script, one per change, on a machine slower than session 12's (filterpy
+  104–113 µs against 88–95): 6.6 µs against 104.3 µs (15.9×), 6.8 against 112.7 µs
+  (16.7×) and 6.7 against 108.5 µs (16.2×, the committed run, at the last change). Where
+  the time goes now (perf samples of `modal_step_profile paper modal 400`, charged to the
+  back end's parts on their stacks): the two sweeps 43 %, `U = P⁻ Hᵀ` 9 %, `W = P Λᵀ` of
+  the small blocks 9 %, the big blocks' `Λ_I W[I, :]` 7 % and `P[:, J] Λ_Jᵀ` 5 %, the
+  low-rank set-up 3 %, the process model, the gain, the Cholesky factor and the rest of
+  the filter about 24 %. In session 12, where the
+  time went (rdtsc around the back end's parts, TSC cycles at 2.6 GHz per step in
   contact): the update's sweep ≈ 3,200–3,700, the predict's sweep ≈ 2,700–3,000, the big
   blocks' products ≈ 2,400, `W = P Λᵀ` of the small blocks ≈ 950, `U = P⁻ Hᵀ` ≈ 1,300
   (about the FMA rate of the machine), the low-rank set-up ≈ 1,200 (`Y = P R` 440 of
@@ -233,7 +244,40 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
   3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
   times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 12 (same Zen 5 machine), EKF paper step, modal back end, bit for bit (the
+PROFILE_NOTES = """Session 13 (same Zen 5 machine), EKF paper step, modal back end, bit for bit (the
+digests of `ekf/examples/process_digest` are still session 11's). A sampling profile
+(`perf record -e cpu-clock --call-graph dwarf` of `modal_step_profile paper modal 400`,
+each sample charged to the back end's part on its stack) put `Λ_I W[I, :]` of the two
+big blocks at 13.9 % of the step, against 4.1 % for `P[:, J] Λ_Jᵀ`, which has 0.6 times
+its FMAs. Two causes: its panel is only 12 rows tall (per 4 columns an 8-row and a
+4-row tile, each FMA with its own broadcast), and the copy back of each column's last
+1–7 entries compiled to a call of `memcpy` (session 12's `copy_short` copied in pieces
+of 8 but left the remainder to a loop, which the compiler turned into that call).
+Changed: (1) the block's columns held in registers (up to 16 rows: 2 AVX-512 or 4 AVX2
+registers per column) and the rows of `W` updated in place, 4 columns at a time
+(`tile::block_rows`, blocks up to 16 states; the 17–32 and larger ones as before), the
+last entries of a column stored by a copy of constant length (`store_head`, also in
+`copy_short` now). Timed alone, the two blocks interleaved in one process (a temporary
+test, not committed): 1,310 ns a step through the panel against 860 ns in place, and
+415 against 746 ns once `store_head` replaced the `memcpy` call. In the step: 13.9 % →
+7.2 % of the samples; interleaved runs of `modal_step_profile paper modal 200`, 5 each:
+6.33–6.44 against 6.66–7.05 µs, about 7 %. (2) The stabilised step spent about 17 % of
+its samples in the low-rank set-up, most of it in the test for active pairs
+(`values.column(c).iter().any(..)`, entry by entry through nalgebra's iterator, twice per
+pair, on a model that leaves most of its 40 pairs of columns zero) and nalgebra's column
+copies: now one vectorised pass over the pairs (`ActivePairs`, column `r + c` read only
+if column `c` is non-zero) and slice copies; the Joseph terms `V = K S / 2 − U` 4 terms
+per pass over a column instead of one; the big blocks' `Λ x` of the process model as nalgebra's `gemv` sums it, on the
+padded columns (checked bit for bit against `gemv`). Callgrind (AVX2 code): paper
+116.8k → 113.6k instructions per step, stabilised 497.9k → 443.5k; interleaved runs of
+`modal_step_profile stabilised modal 40`, 5 each, after the slices: 21.9–23.1 against
+24.6–26.5 µs for session 12's build. Tried and dropped:
+the panel product's last 1–15 rows as one overlapping 16-row tile, to keep 8 chains in
+flight instead of 4 (no change in the step); `W = P Λᵀ` of the 1 × 1 and 2 × 2 blocks
+in explicit registers with an overlapping last register instead of the compiler's loops
+(no change).
+
+Session 12 (same Zen 5 machine), EKF paper step, modal back end, bit for bit (the
 digests of `ekf/examples/process_digest` are session 11's). Measured first with a
 temporary rdtsc instrumentation of the back end (not committed; per step in contact, TSC
 cycles at 2.6 GHz, builds run alternately): the two big blocks' products (9 and 10

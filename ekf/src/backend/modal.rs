@@ -1831,7 +1831,7 @@ impl ModalBackend {
         assert_eq!(values.nrows(), n, "low-rank values: one row per state");
         let col = |c: usize| &values.as_slice()[c * n..(c + 1) * n];
         // which pairs are non-zero, vectorised (the stabilised model leaves
-        // most of its columns zero, and `any` tested them one entry at a
+        // most of its 40 pairs zero, and `any` tested them one entry at a
         // time: 10 % of the samples of its step)
         self.active.resize(r_all, false);
         pulp::Arch::new().dispatch(ActivePairs {
