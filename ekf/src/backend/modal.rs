@@ -2409,6 +2409,34 @@ mod tests {
     /// on every path), 4, 5, 9 and 10 (the paper's) at the start, in the
     /// middle and at the end, 33, 40 and 301 (the 128-element mesh's
     /// largest), on every instruction set this CPU has.
+    /// The active pairs of the low-rank values as `v != 0.0` decides them
+    /// entry by entry: ±0 are zero, NaN and subnormals are not, on columns
+    /// of every remainder of 8.
+    #[test]
+    fn active_pairs_follow_not_equal_to_zero() {
+        let specials = [0.0, -0.0, f64::NAN, 5e-324, -1.0, f64::INFINITY];
+        for n in [1usize, 7, 8, 9, 17, 74] {
+            // pair c: specials[c / 6] in its L column, specials[c % 6] in its R column
+            let r = 36;
+            let mut values = DMatrix::<f64>::zeros(n, 2 * r);
+            for c in 0..r {
+                values[(c % n, c)] = specials[c / 6];
+                values[(n - 1, r + c)] = specials[c % 6];
+            }
+            let mut out = vec![false; r];
+            pulp::Arch::new().dispatch(ActivePairs {
+                values: values.as_slice(),
+                n,
+                out: &mut out,
+            });
+            for (c, got) in out.iter().enumerate() {
+                let nonzero = |k: usize| values.column(k).iter().any(|v| *v != 0.0);
+                assert_eq!(*got, nonzero(c) && nonzero(r + c), "n {n}, pair {c}");
+            }
+            assert!(out.iter().any(|a| *a) && out.iter().any(|a| !*a), "both kinds, n {n}");
+        }
+    }
+
     #[test]
     fn big_block_products_equal_faer() {
         let mut isas = Vec::new();
