@@ -267,9 +267,10 @@ its samples in the low-rank set-up, most of it in the test for active pairs
 pair, on a model that leaves most of its 40 pairs of columns zero) and nalgebra's column
 copies: now one vectorised pass over the pairs (`ActivePairs`, column `r + c` read only
 if column `c` is non-zero) and slice copies; the Joseph terms `V = K S / 2 − U` 4 terms
-per pass over a column instead of one; the big blocks' `Λ x` of the process model as nalgebra's `gemv` sums it, on the
-padded columns (checked bit for bit against `gemv`). Callgrind (AVX2 code): paper
-116.8k → 113.6k instructions per step, stabilised 497.9k → 443.5k; interleaved runs of
+per pass over a column instead of one; the big blocks' `Λ x` of the process model
+summed as nalgebra's `gemv` sums it, on the padded columns (checked bit for bit against
+`gemv`). Callgrind (AVX2 code, instructions per step) over the session: paper 124.2k →
+116.8k after (1) → 113.5k, stabilised 504.9k → 497.9k → 443.5k; interleaved runs of
 `modal_step_profile stabilised modal 40`, 5 each, after the slices: 21.9–23.1 against
 24.6–26.5 µs for session 12's build. Tried and dropped:
 the panel product's last 1–15 rows as one overlapping 16-row tile, to keep 8 chains in
