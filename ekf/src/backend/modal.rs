@@ -1825,14 +1825,12 @@ impl ModalBackend {
         let n = p.nrows();
         let r_all = values.ncols() / 2;
         // Non-zero pairs only (a model declares its largest rank and fills
-        // zeros for the terms that are absent in a step). Columns as slices
-        // here and below: nalgebra's element iterators took 2 % of the
-        // paper step and 17 % of the stabilised one.
+        // zeros for the terms that are absent in a step), tested in one
+        // vectorised pass, and the columns copied as slices: nalgebra's
+        // element iterators took 2 % of the paper step and 17 % of the
+        // stabilised one, whose model leaves most of its 40 pairs zero.
         assert_eq!(values.nrows(), n, "low-rank values: one row per state");
         let col = |c: usize| &values.as_slice()[c * n..(c + 1) * n];
-        // which pairs are non-zero, vectorised (the stabilised model leaves
-        // most of its 40 pairs zero, and `any` tested them one entry at a
-        // time: 10 % of the samples of its step)
         self.active.resize(r_all, false);
         pulp::Arch::new().dispatch(ActivePairs {
             values: values.as_slice(),
@@ -2403,12 +2401,6 @@ mod tests {
         );
     }
 
-    /// The big blocks' products in register tiles against faer's `matmul`,
-    /// bit for bit: `W[s-1.., J] = P[s-1.., J] Λ_Jᵀ` ([`big_columns`]) and
-    /// `W[I, ..s+l] ← Λ_I W[I, ..s+l]` ([`big_rows`]), for blocks of 3 (faer
-    /// on every path), 4, 5, 9 and 10 (the paper's) at the start, in the
-    /// middle and at the end, 33, 40 and 301 (the 128-element mesh's
-    /// largest), on every instruction set this CPU has.
     /// The active pairs of the low-rank values as `v != 0.0` decides them
     /// entry by entry: ±0 are zero, NaN and subnormals are not, on columns
     /// of every remainder of 8.
@@ -2437,6 +2429,13 @@ mod tests {
         }
     }
 
+    /// The big blocks' products in register tiles against faer's `matmul`,
+    /// bit for bit: `W[s-1.., J] = P[s-1.., J] Λ_Jᵀ` ([`big_columns`]) and
+    /// `W[I, ..s+l] ← Λ_I W[I, ..s+l]` ([`big_rows`]), for blocks of 3 (faer
+    /// on every path), 4, 5, 9 and 10 (the paper's) at the start, in the
+    /// middle and at the end, 8, 12, 13, 15, 16 (in place in registers) and
+    /// 17 (through the panel), 33, 40 and 301 (the 128-element mesh's
+    /// largest), on every instruction set this CPU has.
     #[test]
     fn big_block_products_equal_faer() {
         let mut isas = Vec::new();
