@@ -99,6 +99,16 @@ pub enum EkfError {
         dim: usize,
     },
 
+    /// A process model's [`crate::ProcessModel::jacobian_pairs`] exceeds
+    /// the rank of its [`crate::JacobianStructure::BlockLowRank`].
+    #[error("process model Jacobian: {used} low-rank pairs used, more than the declared rank {rank}")]
+    TooManyPairs {
+        /// The pairs the model said it wrote.
+        used: usize,
+        /// The rank it declared.
+        rank: usize,
+    },
+
     /// A setting is out of its allowed range. `name` is the setting's path
     /// as in a TOML file, e.g. `sensor_nodes[1]`.
     #[error("invalid setting `{name}` = {value}: {reason}")]

@@ -210,6 +210,9 @@ pub struct Ekf<P, M, B> {
     x_post: DVector<f64>,
     p_next: DMatrix<f64>,
     jac_values: DMatrix<f64>,
+    /// The pairs of a low-rank `jac_values` in use this step
+    /// ([`ProcessModel::jacobian_pairs`]).
+    jac_pairs: usize,
     h_values: DMatrix<f64>,
     z_pred: DVector<f64>,
     u: DMatrix<f64>,
@@ -413,6 +416,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
             x_post: DVector::zeros(n),
             p_next: DMatrix::zeros(n, n),
             jac_values: DMatrix::zeros(jac_shape.0, jac_shape.1),
+            jac_pairs: jac_shape.1 / 2,
             h_values,
             z_pred: DVector::zeros(m),
             u: DMatrix::zeros(n, m),
@@ -461,6 +465,13 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 got: self.jac_values.shape(),
             });
         }
+        if let JacobianStructure::BlockLowRank { rank, .. } = self.jacobian_structure {
+            let used = self.process.jacobian_pairs().unwrap_or(rank);
+            if used > rank {
+                return Err(EkfError::TooManyPairs { used, rank });
+            }
+            self.jac_pairs = used;
+        }
         if let Some((index, value)) = first_non_finite_vec(&self.x_next) {
             let step = self.step;
             return Ok(Some(self.diverge(Divergence::NonFiniteState {
@@ -476,7 +487,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
     /// Second half of [`Ekf::predict`], after [`Ekf::linearise`]:
     /// `P ← F P Fᵀ + Q`, then the prediction is the estimate.
     fn finish_predict(&mut self) -> StepStatus {
-        let f = jacobian_of(&self.jacobian_structure, &self.jac_values);
+        let f = jacobian_of(&self.jacobian_structure, &self.jac_values, self.jac_pairs);
         self.backend.predict_covariance(&self.p, f, &self.q, &mut self.p_next);
         if let Some((row, col, value)) = first_non_finite_mat(&self.p_next) {
             let step = self.step;
@@ -529,7 +540,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
                 Observation::Dense(&self.h_values)
             }
         };
-        let f = jacobian_of(&self.jacobian_structure, &self.jac_values);
+        let f = jacobian_of(&self.jacobian_structure, &self.jac_values, self.jac_pairs);
         if !self.backend.prior_cross_covariance(&self.p, f, &self.q, h, &mut self.u) {
             return None;
         }
@@ -547,7 +558,7 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
         let saved = self.gate_state();
         let accepted = self.gate(nis);
         let h = observation_of(&self.measurement_structure, &self.h_values);
-        let f = jacobian_of(&self.jacobian_structure, &self.jac_values);
+        let f = jacobian_of(&self.jacobian_structure, &self.jac_values, self.jac_pairs);
         let Some(reopened) = accepted else {
             // gated: the prediction is the estimate
             if !self
@@ -963,13 +974,14 @@ fn observation_of<'a>(structure: &'a MeasurementStructure, h_values: &'a DMatrix
     }
 }
 
-/// The Jacobian of this step as the back end sees it.
-fn jacobian_of<'a>(structure: &'a JacobianStructure, values: &'a DMatrix<f64>) -> Jacobian<'a> {
+/// The Jacobian of this step as the back end sees it (`pairs`: the pairs
+/// of a low-rank one in use).
+fn jacobian_of<'a>(structure: &'a JacobianStructure, values: &'a DMatrix<f64>, pairs: usize) -> Jacobian<'a> {
     match structure {
         JacobianStructure::Dense => Jacobian::Dense(values),
         JacobianStructure::BasePlusColumns { base, columns } => Jacobian::BasePlusColumns { base, columns, values },
         JacobianStructure::SparseImplicit { step, columns } => Jacobian::SparseImplicit { step, columns, values },
-        JacobianStructure::BlockLowRank { base, .. } => Jacobian::BlockLowRank { base, values },
+        JacobianStructure::BlockLowRank { base, .. } => Jacobian::BlockLowRank { base, values, pairs },
     }
 }
 

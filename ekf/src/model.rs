@@ -98,6 +98,17 @@ pub trait ProcessModel {
     fn jacobian_writes_all(&self) -> bool {
         false
     }
+
+    /// For [`JacobianStructure::BlockLowRank`], after
+    /// [`ProcessModel::jacobian`]: `Some(k)` if only the first `k ≤ r`
+    /// pairs of `values = [L | R]` (columns `0 .. k` and `r .. r + k`) may
+    /// be non-zero in this step. The back ends then read only those, and
+    /// the model need not write the others, even with
+    /// [`ProcessModel::jacobian_writes_all`] (they keep whatever they
+    /// held). `None` (the default): every pair is read.
+    fn jacobian_pairs(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// A measurement model `z_k = h(x_k) + r_k`, with `r_k ~ N(0, R)` (eq. 31).

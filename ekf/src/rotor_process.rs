@@ -107,6 +107,9 @@ pub struct RotorProcess {
     lr_w: DMatrix<f64>,
     lr_small: Vec<f64>,
     contact_list: Vec<usize>,
+    /// The pairs of `[L | R]` the last modal Jacobian wrote
+    /// ([`ProcessModel::jacobian_pairs`]).
+    used_pairs: usize,
     contact_substeps: u64,
     /// The modal form (`coordinates = "modal"`), see [`ModalForm`].
     modal: Option<Box<ModalForm>>,
@@ -701,6 +704,7 @@ impl RotorProcess {
             lr_w: DMatrix::zeros(n, r * substeps),
             lr_small: vec![0.0; substeps * r * r],
             contact_list: Vec::with_capacity(substeps),
+            used_pairs: 0,
             planes,
             contact_substeps: 0,
             modal,
@@ -1082,12 +1086,13 @@ impl RotorProcess {
             }
         }
         let k = m.q_basis.ncols();
-        // every entry of `values` is written (`jacobian_writes_all`): the
-        // terms left unused are zeroed here
+        // only the pairs in use are written (`jacobian_pairs`), the others
+        // are not read
         if n_sub > 1 && c * w2 > k {
             let vs = values.as_mut_slice();
             vs[..n * k].copy_from_slice(m.q_basis.as_slice());
-            vs[n * k..].fill(0.0);
+            vs[rank * n..(rank + k) * n].fill(0.0);
+            self.used_pairs = k;
             // R = Σ_a ρ_a B_{N-1-j_a}ᵀ as one product [ρ_0 … ρ_{c-1}] [B…ᵀ; …]
             for a in 0..c {
                 let b = &m.b_coef[n_sub - 1 - self.contact_list[a]];
@@ -1106,9 +1111,7 @@ impl RotorProcess {
                 faer::Par::Seq,
             );
         } else {
-            let vs = values.as_mut_slice();
-            vs[c * w2 * n..rank * n].fill(0.0);
-            vs[(rank + c * w2) * n..].fill(0.0);
+            self.used_pairs = c * w2;
             for a in 0..c {
                 let j = self.contact_list[a];
                 values.as_mut_slice()[a * w2 * n..(a + 1) * w2 * n].copy_from_slice(m.w[n_sub - 1 - j].as_slice());
@@ -1318,11 +1321,19 @@ impl ProcessModel for RotorProcess {
         self.low_rank_product(values);
     }
 
-    /// Every path above writes all of `values` (the modal one zeroes its
-    /// unused terms, the physical single step copies `D_0` or zeroes,
-    /// the low-rank product starts from `Φ^N`).
+    /// Every path above writes all of `values` (the physical single step
+    /// copies `D_0` or zeroes, the low-rank product starts from `Φ^N`),
+    /// except that the modal one leaves the pairs after
+    /// [`ProcessModel::jacobian_pairs`] as they were.
     fn jacobian_writes_all(&self) -> bool {
         true
+    }
+
+    /// The modal form's pairs in use: `k` (the compressed factor's width)
+    /// when more sub-steps are in contact than it needs, otherwise 2 per
+    /// plane and sub-step in contact; `None` in physical coordinates.
+    fn jacobian_pairs(&self) -> Option<usize> {
+        self.modal.as_ref().map(|_| self.used_pairs)
     }
 }
 
@@ -1410,10 +1421,13 @@ mod tests {
                 j
             }
             JacobianStructure::BlockLowRank { base, rank } => {
-                let mut v = DMatrix::zeros(n, 2 * rank);
+                // NaN where the model does not write: the pairs it reports
+                // in use must be written whole, the others are not read
+                let mut v = DMatrix::from_element(n, 2 * rank, f64::NAN);
                 process.jacobian(k, x, &mut v);
+                let pairs = process.jacobian_pairs().unwrap_or(rank);
                 let mut j = DMatrix::zeros(n, n);
-                crate::backend::assemble_block_low_rank(&base, &v, &mut j);
+                crate::backend::assemble_block_low_rank(&base, &v, pairs, &mut j);
                 j
             }
             JacobianStructure::SparseImplicit { .. } => unreachable!("RotorProcess declares no sparse step"),

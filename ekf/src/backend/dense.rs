@@ -81,8 +81,8 @@ impl<K: DenseKernels> Backend for DenseBackend<K> {
                 }
                 &self.f
             }
-            Jacobian::BlockLowRank { base, values } => {
-                assemble_block_low_rank(base, values, &mut self.f);
+            Jacobian::BlockLowRank { base, values, pairs } => {
+                assemble_block_low_rank(base, values, pairs, &mut self.f);
                 &self.f
             }
             Jacobian::SparseImplicit { .. } => unreachable!("densified above"),

@@ -58,25 +58,42 @@ pub enum Jacobian<'a> {
     },
     /// `F = base + L Rᵀ` with a block-diagonal `base` (the modal transition
     /// `Λ`) and `values = [L | R]` (`n × 2r`: `L` the first `r` columns, `R`
-    /// the last `r`). A pair whose `L` or `R` column is zero is skipped by
-    /// [`ModalBackend`]; other back ends assemble the dense `F`.
+    /// the last `r`), of which only the first `pairs` pairs (columns
+    /// `0 .. pairs` and `r .. r + pairs`) are read. A pair whose `L` or `R`
+    /// column is zero is skipped by [`ModalBackend`]; other back ends
+    /// assemble the dense `F`.
     BlockLowRank {
         /// The block-diagonal part `Λ`.
         base: &'a BlockDiagonalMatrix,
         /// `[L | R]`, `n × 2r`.
         values: &'a DMatrix<f64>,
+        /// The pairs in use, `≤ r` (the rest of `values` is not read).
+        pairs: usize,
     },
 }
 
-/// `out ← base + L Rᵀ` (the dense `F` of [`Jacobian::BlockLowRank`]),
-/// `O(n² r)`.
-pub(crate) fn assemble_block_low_rank(base: &BlockDiagonalMatrix, values: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+/// `out ← base + L Rᵀ` (the dense `F` of [`Jacobian::BlockLowRank`]) from
+/// the first `pairs` pairs of `values`, `O(n² pairs)`.
+pub(crate) fn assemble_block_low_rank(
+    base: &BlockDiagonalMatrix,
+    values: &DMatrix<f64>,
+    pairs: usize,
+    out: &mut DMatrix<f64>,
+) {
     let r = values.ncols() / 2;
+    assert!(pairs <= r, "pairs in use: at most the rank");
     out.fill(0.0);
     for (s, b) in base.blocks() {
         out.view_mut((s, s), b.shape()).copy_from(b);
     }
-    out.gemm(1.0, &values.columns(0, r), &values.columns(r, r).transpose(), 1.0);
+    if pairs > 0 {
+        out.gemm(
+            1.0,
+            &values.columns(0, pairs),
+            &values.columns(r, pairs).transpose(),
+            1.0,
+        );
+    }
 }
 
 impl<'a> Jacobian<'a> {

@@ -240,45 +240,16 @@ impl BlockDiagonalMatrix {
         a
     }
 
-    /// `out ← Λ x` (`O(n b̄)`): the tridiagonal part in one pass, the
-    /// blocks larger than 2 by `gemv`.
+    /// `out ← Λ x` (`O(n b̄)`): the tridiagonal part in one pass
+    /// ([`TriLeft`]), the blocks larger than 2 as nalgebra's `gemv` sums
+    /// them; compiled for the best instruction set `pulp` finds (plain
+    /// multiplies and adds, lane by lane: the same bits on every one).
     pub fn mul_vec(&self, x: &DVector<f64>, out: &mut DVector<f64>) {
-        let n = self.n;
-        let (xs, o) = (x.as_slice(), out.as_mut_slice());
-        if n == 1 {
-            o[0] = self.diag[0] * xs[0];
-        } else {
-            o[0] = self.diag[0] * xs[0] + self.sup[0] * xs[1];
-            o[n - 1] = self.diag[n - 1] * xs[n - 1] + self.sub[n - 1] * xs[n - 2];
-            let it = o[1..n - 1]
-                .iter_mut()
-                .zip(&self.diag[1..n - 1])
-                .zip(&self.sub[1..n - 1])
-                .zip(&self.sup[1..n - 1])
-                .zip(&xs[0..n - 2])
-                .zip(&xs[1..n - 1])
-                .zip(&xs[2..n]);
-            for ((((((y, d), lo), up), xm), x0), xp) in it {
-                *y = d * x0 + lo * xm + up * xp;
-            }
-        }
-        // the big blocks as nalgebra's `gemv` sums them (`y = b₀ x₀`, then
-        // `y += b_j x_j` column by column, plain multiplies and adds), on
-        // the padded columns without its per-column views
-        for blk in &self.big {
-            let (s, l, rows) = (blk.start, blk.len, blk.rows);
-            let (y, xb) = (&mut o[s..s + l], &xs[s..s + l]);
-            let mut cols = blk.padded.chunks_exact(rows);
-            let first = cols.next().expect("a block of at least 3");
-            for (yi, b) in y.iter_mut().zip(first) {
-                *yi = b * xb[0];
-            }
-            for (bj, xj) in cols.zip(&xb[1..]) {
-                for (yi, b) in y.iter_mut().zip(bj) {
-                    *yi += b * xj;
-                }
-            }
-        }
+        pulp::Arch::new().dispatch(MulVec {
+            base: self,
+            x: x.as_slice(),
+            out: out.as_mut_slice(),
+        });
     }
 
     /// `blockdiag(Λ, I_k)`: `k` more 1 × 1 identity blocks (the augmented
@@ -335,6 +306,50 @@ impl BlockDiagonalMatrix {
             let sv = MatRef::from_column_major_slice(src, n, k).submatrix(*s, 0, l, k);
             let dv = MatMut::from_column_major_slice_mut(dst, n, k).submatrix_mut(*s, 0, l, k);
             matmul(dv, Accum::Replace, bv, sv, 1.0, Par::Seq);
+        }
+    }
+}
+
+/// The body of [`BlockDiagonalMatrix::mul_vec`].
+struct MulVec<'a> {
+    base: &'a BlockDiagonalMatrix,
+    x: &'a [f64],
+    out: &'a mut [f64],
+}
+
+impl pulp::WithSimd for MulVec<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let Self { base, x, out } = self;
+        let n = base.n;
+        TriLeft {
+            diag: &base.diag,
+            sub: &base.sub,
+            sup: &base.sup,
+            src: x,
+            dst: &mut *out,
+            n,
+            k: 1,
+        }
+        .with_simd(simd);
+        // the big blocks as nalgebra's `gemv` sums them (`y = b₀ x₀`, then
+        // `y += b_j x_j` column by column, plain multiplies and adds), on
+        // the padded columns without its per-column views
+        for blk in &base.big {
+            let (s, l, rows) = (blk.start, blk.len, blk.rows);
+            let (y, xb) = (&mut out[s..s + l], &x[s..s + l]);
+            let mut cols = blk.padded.chunks_exact(rows);
+            let first = cols.next().expect("a block of at least 3");
+            for (yi, b) in y.iter_mut().zip(first) {
+                *yi = b * xb[0];
+            }
+            for (bj, xj) in cols.zip(&xb[1..]) {
+                for (yi, b) in y.iter_mut().zip(bj) {
+                    *yi += b * xj;
+                }
+            }
         }
     }
 }
@@ -1683,13 +1698,16 @@ impl pulp::WithSimd for JosephTerms<'_> {
 }
 
 /// `out[c]` ← whether both columns `c` and `r + c` of the `n`-row
-/// column-major `values` (`2r` columns) have an entry `≠ 0` (±0 count as
+/// column-major `values` (`2r` columns), for the first `out.len() ≤ r`
+/// pairs, have an entry `≠ 0` (±0 count as
 /// zero, NaN as non-zero, as `v != 0.0`); column `r + c` is read only if
 /// column `c` is not zero. A column's test is the OR of its entries' bits
 /// without the sign bit, in lanes of 8, without an early exit.
 struct ActivePairs<'a> {
     values: &'a [f64],
     n: usize,
+    /// `r`: `R`'s columns start at column `r` of `values`.
+    rank: usize,
     out: &'a mut [bool],
 }
 
@@ -1712,8 +1730,12 @@ impl pulp::WithSimd for ActivePairs<'_> {
             }
             acc.iter().any(|a| *a != 0)
         }
-        let Self { values, n, out } = self;
-        let r = out.len();
+        let Self {
+            values,
+            n,
+            rank: r,
+            out,
+        } = self;
         let col = |c: usize| &values[c * n..(c + 1) * n];
         for (c, o) in out.iter_mut().enumerate() {
             *o = nonzero(col(c)) && nonzero(col(r + c));
@@ -1817,13 +1839,15 @@ fn joseph_sweep(
 }
 
 impl ModalBackend {
-    /// The predict's low-rank set-up: the active pairs of `values` into
+    /// The predict's low-rank set-up: the active pairs among the first
+    /// `pairs` of `values` into
     /// `left[:, ..r] = L`, `rr = R`, then `Y = P R` and
     /// `Z = Λ Y + L (Rᵀ Y) / 2` into `left[:, r..2r]`, and
     /// `right[:, ..2r] = [Z | L]`; `r` is kept in `self.rank`.
-    fn low_rank_terms(&mut self, p: &DMatrix<f64>, base: &BlockDiagonalMatrix, values: &DMatrix<f64>) {
+    fn low_rank_terms(&mut self, p: &DMatrix<f64>, base: &BlockDiagonalMatrix, values: &DMatrix<f64>, pairs: usize) {
         let n = p.nrows();
         let r_all = values.ncols() / 2;
+        assert!(pairs <= r_all, "pairs in use: at most the rank");
         // Non-zero pairs only (a model declares its largest rank and fills
         // zeros for the terms that are absent in a step), tested in one
         // vectorised pass, and the columns copied as slices: nalgebra's
@@ -1831,15 +1855,16 @@ impl ModalBackend {
         // stabilised one, whose model leaves most of its 40 pairs zero.
         assert_eq!(values.nrows(), n, "low-rank values: one row per state");
         let col = |c: usize| &values.as_slice()[c * n..(c + 1) * n];
-        self.active.resize(r_all, false);
+        self.active.resize(pairs, false);
         pulp::Arch::new().dispatch(ActivePairs {
             values: values.as_slice(),
             n,
+            rank: r_all,
             out: &mut self.active,
         });
         let flags = &self.active;
         let active = |c: usize| flags[c];
-        let r = (0..r_all).filter(|&c| active(c)).count();
+        let r = (0..pairs).filter(|&c| active(c)).count();
         self.rank = r;
         // room for every pair of `values`, so that a rank that changes from
         // step to step (contact on and off) does not reallocate
@@ -1857,7 +1882,7 @@ impl ModalBackend {
             self.small = DMatrix::zeros(r, r);
         }
         let (rr, left) = (self.rr.as_mut_slice(), self.left.as_mut_slice());
-        for (a, c) in (0..r_all).filter(|&c| active(c)).enumerate() {
+        for (a, c) in (0..pairs).filter(|&c| active(c)).enumerate() {
             rr[a * n..(a + 1) * n].copy_from_slice(col(r_all + c));
             left[a * n..(a + 1) * n].copy_from_slice(col(c));
         }
@@ -1951,10 +1976,11 @@ impl ModalBackend {
         p: &DMatrix<f64>,
         base: &BlockDiagonalMatrix,
         values: &DMatrix<f64>,
+        pairs: usize,
         q: &DMatrix<f64>,
         out: &mut DMatrix<f64>,
     ) {
-        self.low_rank_terms(p, base, values);
+        self.low_rank_terms(p, base, values, pairs);
         let k = 2 * self.rank;
         // the filter checks P⁻ itself on this path (`Ekf::finish_predict`)
         let _finite = self.sweep(p, base, q, k, out);
@@ -1975,7 +2001,9 @@ impl Backend for ModalBackend {
 
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
         match f {
-            Jacobian::BlockLowRank { base, values } => self.predict_block_low_rank(p, base, values, q, out),
+            Jacobian::BlockLowRank { base, values, pairs } => {
+                self.predict_block_low_rank(p, base, values, pairs, q, out)
+            }
             other => self.fallback.predict_covariance(p, other, q, out),
         }
     }
@@ -2021,11 +2049,11 @@ impl Backend for ModalBackend {
         h: Observation<'_>,
         u: &mut DMatrix<f64>,
     ) -> bool {
-        let (Jacobian::BlockLowRank { base, values }, Observation::Dense(hm)) = (f, h) else {
+        let (Jacobian::BlockLowRank { base, values, pairs }, Observation::Dense(hm)) = (f, h) else {
             return false;
         };
         let n = p.nrows();
-        self.low_rank_terms(p, base, values);
+        self.low_rank_terms(p, base, values, pairs);
         let mut prior = std::mem::take(&mut self.prior);
         if prior.shape() != (n, n) {
             prior = DMatrix::zeros(n, n);
@@ -2141,6 +2169,7 @@ mod tests {
         let f = Jacobian::BlockLowRank {
             base: &base,
             values: &values,
+            pairs: 3,
         };
         let mut dense = DenseNalgebra::default();
         dense.prepare(n, 2);
@@ -2419,6 +2448,7 @@ mod tests {
             pulp::Arch::new().dispatch(ActivePairs {
                 values: values.as_slice(),
                 n,
+                rank: r,
                 out: &mut out,
             });
             for (c, got) in out.iter().enumerate() {

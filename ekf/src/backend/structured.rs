@@ -258,12 +258,12 @@ impl<K: DenseKernels> Backend for StructuredBackend<K> {
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
         match f.densified() {
             Jacobian::SparseImplicit { .. } => unreachable!("densified above"),
-            Jacobian::BlockLowRank { base, values } => {
+            Jacobian::BlockLowRank { base, values, pairs } => {
                 let n = p.nrows();
                 if self.f.shape() != (n, n) {
                     self.f = DMatrix::zeros(n, n);
                 }
-                assemble_block_low_rank(base, values, &mut self.f);
+                assemble_block_low_rank(base, values, pairs, &mut self.f);
                 K::gemm(&mut self.g, false, 1.0, &self.f, Op::N, p, Op::N);
                 out.copy_from(q);
                 K::gemm_lower(out, true, 1.0, &self.g, Op::N, &self.f, Op::T);
