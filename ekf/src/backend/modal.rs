@@ -336,20 +336,58 @@ impl pulp::WithSimd for MulVec<'_> {
         .with_simd(simd);
         // the big blocks as nalgebra's `gemv` sums them (`y = b₀ x₀`, then
         // `y += b_j x_j` column by column, plain multiplies and adds), on
-        // the padded columns without its per-column views
+        // the padded columns without its per-column views; blocks of up to
+        // 16 states with `y` in registers
         for blk in &base.big {
             let (s, l, rows) = (blk.start, blk.len, blk.rows);
             let (y, xb) = (&mut out[s..s + l], &x[s..s + l]);
-            let mut cols = blk.padded.chunks_exact(rows);
-            let first = cols.next().expect("a block of at least 3");
-            for (yi, b) in y.iter_mut().zip(first) {
-                *yi = b * xb[0];
+            match rows {
+                8 => block_times::<8>(&blk.padded, xb, y),
+                16 => block_times::<16>(&blk.padded, xb, y),
+                _ => block_times_long(&blk.padded, rows, xb, y),
             }
-            for (bj, xj) in cols.zip(&xb[1..]) {
-                for (yi, b) in y.iter_mut().zip(bj) {
-                    *yi += b * xj;
-                }
-            }
+        }
+    }
+}
+
+/// `y ← B x` for a big block `B` of `l = y.len() ≤ R` states with its
+/// columns padded to `R` rows (`padded`): `acc = b₀ x₀`, then
+/// `acc += b_j x_j`, on whole padded columns (the pad rows are
+/// discarded), so each entry sees the operations of nalgebra's `gemv`.
+#[inline(always)]
+fn block_times<const R: usize>(padded: &[f64], xb: &[f64], y: &mut [f64]) {
+    let l = y.len();
+    let mut cols = padded.chunks_exact(R);
+    let first: &[f64; R] = cols.next().expect("a block of at least 3").try_into().expect("R rows");
+    let mut acc = [0.0; R];
+    for (a, b) in acc.iter_mut().zip(first) {
+        *a = b * xb[0];
+    }
+    for (bj, xj) in cols.zip(&xb[1..l]) {
+        let bj: &[f64; R] = bj.try_into().expect("R rows");
+        for (a, b) in acc.iter_mut().zip(bj) {
+            *a += b * xj;
+        }
+    }
+    let (whole, rest) = y.split_at_mut(l / 8 * 8);
+    for (chunk, a) in whole.chunks_exact_mut(8).zip(acc.chunks_exact(8)) {
+        chunk.copy_from_slice(a);
+    }
+    let tail: &[f64; 8] = acc[l / 8 * 8..].first_chunk().unwrap_or(&[0.0; 8]);
+    store_head(rest, tail);
+}
+
+/// As [`block_times`] for blocks of more than 16 states.
+#[inline(always)]
+fn block_times_long(padded: &[f64], rows: usize, xb: &[f64], y: &mut [f64]) {
+    let mut cols = padded.chunks_exact(rows);
+    let first = cols.next().expect("a block of at least 3");
+    for (yi, b) in y.iter_mut().zip(first) {
+        *yi = b * xb[0];
+    }
+    for (bj, xj) in cols.zip(&xb[1..]) {
+        for (yi, b) in y.iter_mut().zip(bj) {
+            *yi += b * xj;
         }
     }
 }
@@ -2136,13 +2174,28 @@ mod tests {
         let mut yv = DVector::zeros(n);
         base.mul_vec(&xv, &mut yv);
         assert!((&yv - &dense * &xv).amax() <= 1e-15);
-        // the big blocks sum as nalgebra's `gemv`, bit for bit
-        for (s, b) in base.blocks().filter(|(_, b)| b.nrows() > SMALL) {
-            let mut want = DVector::zeros(b.nrows());
-            want.gemv(1.0, b, &xv.rows(s, b.nrows()), 0.0);
-            for (i, w) in want.iter().enumerate() {
-                assert_eq!(yv[s + i].to_bits(), w.to_bits(), "block at {s}, row {i}");
+        // the big blocks sum as nalgebra's `gemv`, bit for bit: those of the
+        // sample, and blocks of every register layout (8 and 16 padded
+        // rows, whole and partial last registers, and over 16 states)
+        let layouts = [1usize, 3, 8, 2, 9, 16, 1, 17, 23, 2]
+            .iter()
+            .enumerate()
+            .map(|(b, &l)| DMatrix::from_fn(l, l, |i, j| v(i + b, j + 1, 0.3)))
+            .collect();
+        let layouts = BlockDiagonalMatrix::new(layouts).unwrap();
+        for base in [&base, &layouts] {
+            let n = base.dim();
+            let xv = DVector::from_fn(n, |i, _| v(i, 1, 0.2));
+            let mut yv = DVector::from_element(n, f64::NAN);
+            base.mul_vec(&xv, &mut yv);
+            for (s, b) in base.blocks().filter(|(_, b)| b.nrows() > SMALL) {
+                let mut want = DVector::zeros(b.nrows());
+                want.gemv(1.0, b, &xv.rows(s, b.nrows()), 0.0);
+                for (i, w) in want.iter().enumerate() {
+                    assert_eq!(yv[s + i].to_bits(), w.to_bits(), "block at {s}, row {i}");
+                }
             }
+            assert!((&yv - base.to_dense() * &xv).amax() <= 1e-15 * xv.amax() * n as f64);
         }
         assert_eq!(base.mul(&base).to_dense(), {
             let mut want = DMatrix::zeros(n, n);
