@@ -140,7 +140,11 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   slices instead of nalgebra's element iterators), bit for bit: profile notes. Its three
   runs of this script, one per change, on a machine slower than session 12's (filterpy
   104–113 µs against 88–95): 6.6 µs against 104.3 µs (15.9×), 6.8 against 112.7 µs
-  (16.7×) and 6.7 against 108.5 µs (16.2×, the committed run, at the last change). Where
+  (16.7×) and 6.7 against 108.5 µs (16.2×, the committed run, at the last change).
+  Session 14 left the paper step almost as it was (−1.4 % of its instructions; the 8-column and
+  32-row tiles it tried were no faster: profile notes); its run of this script, at its
+  last change: 6.6 µs against 113.0 µs (17.2×; filterpy's first round, under load, took
+  198.4 µs). Where
   the time goes now (perf samples of `modal_step_profile paper modal 400`, charged to the
   back end's parts on their stacks): the two sweeps 43 %, `U = P⁻ Hᵀ` 9 %, `W = P Λᵀ` of
   the small blocks 9 %, the big blocks' `Λ_I W[I, :]` 7 % and `P[:, J] Λ_Jᵀ` 5 %, the
@@ -156,7 +160,9 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   entry with its 8 rank terms and 0.21 ns with none, at every n from 40 (in L1) to 100.
   What would remove a whole sweep (the update's terms appended to the next step's
   predict, P⁺ kept as P⁻ plus a rank-2m term) leaves P⁺ unformed after a step, which
-  `Ekf::covariance` returns and the P-metric projection reads every step: not done.
+  `Ekf::covariance` returns and the P-metric projection reads every step; session 14
+  measured it at about 0.5 µs net (the update's sweep 1.7 µs in the step, 8 more terms in
+  the predict's sweep 1.0 µs: profile notes), not done.
   There are no hardware counters
   in this VM and valgrind runs only the AVX2 code, so the rate is an estimate: session 9's
   code (its own kernels AVX2 only) did its 117k instructions in 6.39 µs, about 18 per ns.
@@ -174,12 +180,19 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   amplifies that, and the MHE refuses modal coordinates.
 - EKF `stabilised` / `paper` (`modal`) stays within 4× because the stabilised step got
   cheaper with the paper step: 767k → 506k instructions (process model 399k → 194k in
-  session 5, the rest in session 6, bit for bit). In instructions it is 4.3× the paper
-  step, in time 3.3–3.7× (session 8's runs): it executes about 12 instructions per ns
-  against the paper step's 9–10, its extra work being long vectorised loops. Its largest items now are the back end's low-rank set-up
-  `Y = P R`, `Rᵀ Y`, `Z` (≈ 140k, fixed by the rank-20 compressed factor), the sweep with 48
-  rank terms (≈ 118k; since session 11 two sweeps, 40 predict terms and then 8 update
-  terms) and the 20 sub-steps' propagation (≈ 114k).
+  session 5, the rest in session 6, bit for bit), 443.5k in session 13 and 375.9k in
+  session 14 (the model's unused pairs neither written nor read, `Λ x` of the sub-steps
+  vectorised: profile notes), 3.36× the paper step's 111.9k. In time it was 3.3–4.6× in
+  session 13's three runs of this script: its bench and the paper one run minutes apart,
+  and the machine's speed changes in between. Its largest items now are the two sweeps
+  (40 predict terms, then 8 update terms), the back end's low-rank set-up `Y = P R`,
+  `Rᵀ Y`, `Z` (fixed by the rank-20 compressed factor) and the 20 sub-steps' propagation
+  (the contact law, the unbalance's `sin_cos`, the speed profile's `exp`).
+- Truth ≥ 50× numpy: NOT met in session 14's run, 48.8× (ours 64.5 ms, numpy's better
+  round 3.15 s), against 67.7× in session 13's (57.4 ms against 3.89 s) and 53–56× in
+  session 10's. Session 14 changed no truth code (only the `ekf` crate): the two
+  numbers move with the machine's phases, in opposite directions in this run. The FMI
+  overhead moved the same way (0.89 µs against 0.51 µs) with no FMU code changed.
 - Truth ≥ 50× numpy and ≥ 20 run-ups/s: both met on session 10's Zen 5 machine (AVX-512,
   where the Modal kernels' 8-row chunks fill one register; run-ups 36–40 per second, the
   truth 53–56× numpy), and on sessions 8–9's AVX2 EPYC 50× was met by 6.6 % and 20
@@ -244,7 +257,42 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
   3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
   times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 13 (same Zen 5 machine), EKF paper step, modal back end, bit for bit (the
+PROFILE_NOTES = """Session 14 (same Zen 5 machine), bit for bit (the digests of
+`ekf/examples/process_digest` are still session 11's). The stabilised step, by a sampling
+profile of `modal_step_profile stabilised modal 40` (samples charged to the innermost ekf
+frame): the two sweeps 19 %, `Λ x` of the 20 sub-steps (`BlockDiagonalMatrix::mul_vec`)
+10 %, the panel products (`Y = P R`, `U = P⁻ Hᵀ`) 8 %, the test for active pairs 5 %.
+Two causes: `mul_vec` was not inside a `pulp` dispatch, so it ran as x86-64 baseline (SSE2)
+code, its big blocks' columns with scalar remainders; and the model wrote zeros into the
+unused pairs of its 40 pairs of `[L | R]` (about 35 KB a step), which the back end then
+scanned. Changed: (1) `ProcessModel::jacobian_pairs`, the number of leading pairs a model
+wrote in this step. The back ends read only those (`Jacobian::BlockLowRank { pairs }`), the
+model writes only those, and a count above the declared rank is `EkfError::TooManyPairs`.
+`RotorProcess`'s modal form reports its k. Test `ekf/tests/jacobian_pairs.rs`: a wrapper
+that declares 3 more pairs and fills them with NaN gives the same filter, bit for bit, on
+the modal, dense and structured back ends; it fails when the filter ignores the count.
+(2) `mul_vec` inside a `pulp` dispatch, its big blocks (up to 16 states) with `y` in
+registers on whole padded columns: the same multiply and add per entry as nalgebra's
+`gemv`. Test `block_diagonal_products_equal_dense_ones`, blocks of 3 to 23, bit for bit;
+it fails with an FMA in place of the multiply and add. Callgrind (AVX2 code, instructions
+per step): stabilised 443.5k → 435.6k (`mul_vec` in `pulp`) → 390.2k (the pairs) → 375.9k
+(`y` in registers), paper 113.5k → 112.6k → 111.9k. Interleaved runs of `modal_step_profile
+stabilised modal 40` after (1), 5 each: 19.5–20.6 µs against 20.8–23.7 µs for session
+13's build (and one run at 26.1 µs under load). Tried and dropped for the paper step: the
+sweeps' tiles below the diagonal 8 columns wide, mirrored by an 8 × 8 AVX-512 transpose
+(fewer shuffles and loads of `A` per entry), slower: 6.5–7.8 against 6.1–7.3 µs (16-row
+tiles 6.9–9.2 against 6.4–7.3), because the compiler keeps the pointers and bounds of 8
+columns of `W`, `Q` and `P` on the stack (99 stack accesses in the tile loop); tiles of 32
+rows (16 FMA chains in flight instead of 8), no difference (medians 0.999 and 1.023 of the
+current build's in two sets of 16 interleaved runs). Measured for the design that would
+remove the update's sweep (the update's 2m terms carried into the next predict as
+`(ΛK)(ΛV)ᵀ + (ΛV)(ΛK)ᵀ`, P⁺ never formed), with temporary builds: one more update sweep in
+the step costs about 1.7 µs (7.97–8.48 against 6.34–7.31 µs), 8 more rank terms (zeros) in
+the predict's sweep about 1.0 µs (7.91–8.83 against 6.82–7.36 µs, with a copy of the
+terms). The net gain would be about 0.5 µs, and P⁺ would have to be formed on demand for
+`Ekf::covariance` and the P-metric projection; not done.
+
+Session 13 (same Zen 5 machine), EKF paper step, modal back end, bit for bit (the
 digests of `ekf/examples/process_digest` are still session 11's). A sampling profile
 (`perf record -e cpu-clock --call-graph dwarf` of `modal_step_profile paper modal 400`,
 each sample charged to the back end's part on its stack) put `Λ_I W[I, :]` of the two
