@@ -2,7 +2,7 @@
 //! code of the crate.
 //!
 //! Each function converts its C arguments (checking NULL pointers, lengths
-//! and alignment) and forwards to [`Instance`], inside `catch_unwind`: a
+//! and alignment) and forwards to the crate's `Instance`, inside `catch_unwind`: a
 //! panic becomes `fmi2Fatal` plus a log message and never unwinds into the
 //! host.
 //!

@@ -1,7 +1,9 @@
 //! The crate's one error type.
 
-/// Errors of `rotor-model`: misuse and invalid settings. How a simulation
-/// ends is not an error; see [`crate::StepOutcome`].
+/// Errors of `rotor-model`: misuse and invalid settings. A simulation that
+/// was built does not fail: [`crate::TruthIntegrator::advance_to`] returns
+/// the number of sub-steps it took, and a state that leaves the clearance
+/// is physics (contact), not an error.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ModelError {
     /// A setting is out of its allowed range. `field` is the path of the

@@ -251,7 +251,7 @@ impl Rotor {
 
     /// The cubic Hermite interpolant of unbalance `i` over a step of length
     /// `h`, from (Ω, Ω̇, φ) at its start and end, as Taylor coefficients:
-    /// u(s) = value + c[0] s + c[1] s²/2 + c[2] s³/6, the form that
+    /// `u(s) = value + c[0] s + c[1] s²/2 + c[2] s³/6`, the form that
     /// [`crate::discretize_polynomial`]'s Γ₁..Γ₃ multiply.
     pub fn unbalance_hermite(&self, i: usize, start: [f64; 3], end: [f64; 3], h: f64) -> UnbalanceHermite {
         let (f0, d0) = self.unbalance_force_and_rate(i, start[0], start[1], start[2]);

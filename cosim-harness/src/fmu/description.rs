@@ -6,8 +6,8 @@
 //! elements: it rejects legal FMI 2.0 such as `canHandleMultipleSetPerTimeInstant`
 //! on `<ModelExchange>` or `<ScalarVariable>`, `<Annotations>` inside a
 //! ScalarVariable, and `<VendorAnnotations>`. [`sanitise`] therefore rebuilds
-//! the document from a whitelist of exactly what that crate reads (table
-//! [`KNOWN`]) and drops everything else. The full description, with units
+//! the document from a whitelist of exactly what that crate reads (the
+//! table `KNOWN` in the source) and drops everything else. The full description, with units
 //! and ranges, is read here by [`read`], with a tolerant XML parser
 //! (roxmltree), for the harness's own use (variable lookup, type checks,
 //! `rotorsim info`).
@@ -377,8 +377,9 @@ const KNOWN: &[(&str, &[&str], &[&str])] = &[
     ("Unknown", &["index", "dependencies", "dependenciesKind"], &[]),
 ];
 
-/// A copy of `xml` that holds only what the `fmi` crate 0.8 parses (see
-/// [`KNOWN`]); xs:boolean values 1/0 become true/false.
+/// A copy of `xml` that holds only what the `fmi` crate 0.8 parses (the
+/// whitelist `KNOWN` in the source); xs:boolean values 1/0 become
+/// true/false.
 pub fn sanitise(xml: &str) -> Result<String, String> {
     let doc = roxmltree::Document::parse(xml).map_err(|e| format!("not well-formed XML: {e}"))?;
     let mut out = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");

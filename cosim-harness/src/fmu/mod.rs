@@ -12,7 +12,8 @@
 //! deleted when the last of the `Fmu` and its slaves is gone.
 //!
 //! The instances themselves run on the `fmi` crate's raw bindings with the
-//! harness's own callbacks ([`raw`]: a NULL-safe logger, see there why).
+//! harness's own callbacks (the private module `raw`: a NULL-safe logger,
+//! see there why).
 //! FMU log messages are captured ([`logs`]) and quoted in every error and
 //! failure report.
 

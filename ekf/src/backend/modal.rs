@@ -240,8 +240,7 @@ impl BlockDiagonalMatrix {
         a
     }
 
-    /// `out ← Λ x` (`O(n b̄)`): the tridiagonal part in one pass
-    /// ([`TriLeft`]), the blocks larger than 2 as nalgebra's `gemv` sums
+    /// `out ← Λ x` (`O(n b̄)`): the tridiagonal part in one pass, the blocks larger than 2 as nalgebra's `gemv` sums
     /// them; compiled for the best instruction set `pulp` finds (plain
     /// multiplies and adds, lane by lane: the same bits on every one).
     pub fn mul_vec(&self, x: &DVector<f64>, out: &mut DVector<f64>) {
@@ -2055,7 +2054,8 @@ impl Backend for ModalBackend {
         }
     }
 
-    /// The rank-`2m` Joseph form of the fused step ([`joseph_sweep`]).
+    /// The rank-`2m` Joseph form of the fused step (`joseph_sweep`: the
+    /// module docs).
     fn joseph_update(
         &mut self,
         p: &DMatrix<f64>,
@@ -2105,8 +2105,8 @@ impl Backend for ModalBackend {
         true
     }
 
-    /// `P⁺` from the `P⁻` of [`Backend::prior_cross_covariance`] by
-    /// [`joseph_sweep`], or `P⁻` itself if the measurement was gated
+    /// `P⁺` from the `P⁻` of [`Backend::prior_cross_covariance`] by the
+    /// Joseph form's sweep (the module docs), or `P⁻` itself if the measurement was gated
     /// (`update` `None`): the separate predict and update, bit for bit.
     fn fused_covariance(
         &mut self,

@@ -15,7 +15,7 @@ use clap::Parser;
 #[derive(Parser)]
 #[command(about = "Packs the RotorContact FMI 2.0 Co-Simulation FMU")]
 struct Args {
-    /// Where to write the FMU (default: <target>/fmu/RotorContact.fmu).
+    /// Where to write the FMU (default: `<target>/fmu/RotorContact.fmu`).
     #[arg(long)]
     out: Option<PathBuf>,
     /// The shared library to pack (default: libfmu_export.so next to this
