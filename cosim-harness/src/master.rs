@@ -203,9 +203,8 @@ pub struct RunOptions<'a> {
     /// (default: false, pipelined: with at least one estimator block, a
     /// second thread steps the FMUs up to about `PIPELINE_CHUNK_STEPS` ×
     /// `PIPELINE_CHUNKS` (the `master` module's constants) communication
-    /// steps ahead of the estimators and
-    /// the recording; see [`Session::run`]). The results are the same bits
-    /// either way.
+    /// steps ahead of the estimators and the recording; see
+    /// [`Session::run`]). The results are the same bits either way.
     pub serial: bool,
 }
 

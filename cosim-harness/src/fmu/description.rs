@@ -7,10 +7,10 @@
 //! on `<ModelExchange>` or `<ScalarVariable>`, `<Annotations>` inside a
 //! ScalarVariable, and `<VendorAnnotations>`. [`sanitise`] therefore rebuilds
 //! the document from a whitelist of exactly what that crate reads (the
-//! table `KNOWN` in the source) and drops everything else. The full description, with units
-//! and ranges, is read here by [`read`], with a tolerant XML parser
-//! (roxmltree), for the harness's own use (variable lookup, type checks,
-//! `rotorsim info`).
+//! table `KNOWN` in the source) and drops everything else. The full
+//! description, with units and ranges, is read here by [`read`], with a
+//! tolerant XML parser (roxmltree), for the harness's own use (variable
+//! lookup, type checks, `rotorsim info`).
 
 use std::fmt::Write as _;
 

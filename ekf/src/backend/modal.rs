@@ -240,9 +240,10 @@ impl BlockDiagonalMatrix {
         a
     }
 
-    /// `out ← Λ x` (`O(n b̄)`): the tridiagonal part in one pass, the blocks larger than 2 as nalgebra's `gemv` sums
-    /// them; compiled for the best instruction set `pulp` finds (plain
-    /// multiplies and adds, lane by lane: the same bits on every one).
+    /// `out ← Λ x` (`O(n b̄)`): the tridiagonal part in one pass, the
+    /// blocks larger than 2 as nalgebra's `gemv` sums them; compiled for
+    /// the best instruction set `pulp` finds (plain multiplies and adds,
+    /// lane by lane: the same bits on every one).
     pub fn mul_vec(&self, x: &DVector<f64>, out: &mut DVector<f64>) {
         pulp::Arch::new().dispatch(MulVec {
             base: self,
@@ -1885,11 +1886,12 @@ impl ModalBackend {
         let n = p.nrows();
         let r_all = values.ncols() / 2;
         assert!(pairs <= r_all, "pairs in use: at most the rank");
-        // Non-zero pairs only (a model declares its largest rank and fills
-        // zeros for the terms that are absent in a step), tested in one
-        // vectorised pass, and the columns copied as slices: nalgebra's
-        // element iterators took 2 % of the paper step and 17 % of the
-        // stabilised one, whose model leaves most of its 40 pairs zero.
+        // Non-zero pairs only, among the first `pairs` (a model declares its
+        // largest rank, and either reports the pairs it wrote in a step,
+        // `ProcessModel::jacobian_pairs`, or fills zeros for the absent
+        // ones), tested in one vectorised pass, and the columns copied as
+        // slices: nalgebra's element iterators took 2 % of the paper step
+        // and 17 % of the stabilised one.
         assert_eq!(values.nrows(), n, "low-rank values: one row per state");
         let col = |c: usize| &values.as_slice()[c * n..(c + 1) * n];
         self.active.resize(pairs, false);
@@ -2106,8 +2108,9 @@ impl Backend for ModalBackend {
     }
 
     /// `P⁺` from the `P⁻` of [`Backend::prior_cross_covariance`] by the
-    /// Joseph form's sweep (the module docs), or `P⁻` itself if the measurement was gated
-    /// (`update` `None`): the separate predict and update, bit for bit.
+    /// Joseph form's sweep (the module docs), or `P⁻` itself if the
+    /// measurement was gated (`update` `None`): the separate predict and
+    /// update, bit for bit.
     fn fused_covariance(
         &mut self,
         _p: &DMatrix<f64>,
