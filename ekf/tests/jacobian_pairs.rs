@@ -11,6 +11,8 @@ use ekf::{
     StructuredFaer,
 };
 use nalgebra::{DMatrix, DVector};
+mod common;
+use common::bits;
 
 /// Pairs the wrapper declares beyond the inner model's.
 const EXTRA: usize = 3;
@@ -73,10 +75,6 @@ impl ProcessModel for Padded {
     }
 }
 
-fn bits(m: &DMatrix<f64>) -> Vec<u64> {
-    m.iter().map(|x| x.to_bits()).collect()
-}
-
 fn same_filter<B: Backend + Default>() {
     let problem = implicit_rotor_problem(1, ImplicitForm::Sparse, LuKind::Auto, 1).unwrap();
     let (_, zs) = simulate_implicit(&problem, 30, 2);
@@ -93,11 +91,7 @@ fn same_filter<B: Backend + Default>() {
         assert!(matches!(a, StepStatus::Updated { .. }), "step {k}: {a:?}");
         assert_eq!(a, b, "step {k}: status");
         assert_eq!(bits(plain.covariance()), bits(wide.covariance()), "step {k}: P");
-        let (xa, xb): (Vec<u64>, Vec<u64>) = (
-            plain.state().iter().map(|x| x.to_bits()).collect(),
-            wide.state().iter().map(|x| x.to_bits()).collect(),
-        );
-        assert_eq!(xa, xb, "step {k}: state");
+        assert_eq!(bits(plain.state()), bits(wide.state()), "step {k}: state");
     }
 }
 

@@ -16,15 +16,10 @@
 
 use ekf::samples::{ImplicitForm, ModalRotorProblem, implicit_rotor_problem, simulate_implicit};
 use ekf::{Ekf, LuKind, ModalBackend, StepStatus};
-use nalgebra::DMatrix;
 mod common;
-use common::Unfused;
+use common::{Unfused, bits};
 
 const STEPS: usize = 60;
-
-fn bits(m: &DMatrix<f64>) -> Vec<u64> {
-    m.iter().map(|x| x.to_bits()).collect()
-}
 
 #[test]
 fn modal_filter_at_128_elements_stays_positive_definite() {
@@ -54,11 +49,7 @@ fn modal_filter_at_128_elements_stays_positive_definite() {
             "step {}: P",
             k + 1
         );
-        let (xa, xb): (Vec<u64>, Vec<u64>) = (
-            fused.state().iter().map(|x| x.to_bits()).collect(),
-            separate.state().iter().map(|x| x.to_bits()).collect(),
-        );
-        assert_eq!(xa, xb, "step {}: state", k + 1);
+        assert_eq!(bits(fused.state()), bits(separate.state()), "step {}: state", k + 1);
     }
     assert_eq!(fused.stats(), separate.stats());
 }

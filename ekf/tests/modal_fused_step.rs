@@ -19,7 +19,7 @@
 
 use ekf::{ContactForceEstimator, Coordinates, EstimatorSettings, ModalBackend, StepStatus};
 mod common;
-use common::{Unfused, paper_rotor as rotor, paper_truth_to_0_8s as truth};
+use common::{Unfused, bits, paper_rotor as rotor, paper_truth_to_0_8s as truth};
 
 /// Samples compared: to 0.8 s, 137 ms into the rub.
 const END: usize = 800;
@@ -43,11 +43,6 @@ fn sample(k: usize, sigma: f64) -> Vec<f64> {
         z[1] = f64::NAN;
     }
     z
-}
-
-/// The bits of every entry of `v`.
-fn bits<'a>(v: impl IntoIterator<Item = &'a f64>) -> Vec<u64> {
-    v.into_iter().map(|x| x.to_bits()).collect()
 }
 
 /// Runs both filters over the record, checking at every step that the

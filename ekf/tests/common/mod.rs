@@ -12,6 +12,12 @@ use std::sync::OnceLock;
 
 use ekf::scenario::{TruthRun, truth_run};
 
+/// The bits of every entry of `v` (a matrix's or a vector's `iter()`), to
+/// compare results bit for bit.
+pub fn bits<'a>(v: impl IntoIterator<Item = &'a f64>) -> Vec<u64> {
+    v.into_iter().map(|x| x.to_bits()).collect()
+}
+
 /// How the measurement model is declared: the same `H`, two code paths.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MeasKind {
