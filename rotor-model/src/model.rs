@@ -232,7 +232,12 @@ impl Rotor {
 
     /// [`Rotor::unbalance_force_and_rate`] with a given sin/cos of the
     /// angle φ + phase (the truth sub-step's table `speed::sin_cos`).
-    #[inline]
+    /// Always inlined, so that the truth's dispatched run of sub-steps
+    /// compiles it for its own instruction set: as a call it ran as
+    /// baseline x86-64 code (10 % of a perf profile of the 5 s run-up).
+    /// The same operations (Rust does not contract a multiply and add), so
+    /// the same bits.
+    #[inline(always)]
     pub(crate) fn unbalance_force_and_rate_with(
         &self,
         i: usize,

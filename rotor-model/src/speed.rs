@@ -148,7 +148,7 @@ impl RunUpGrid {
 
     /// (Ω, Ω̇, φ) at grid point k, keeping the block's start values for the
     /// next call.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn at(&mut self, k: u64) -> (f64, f64, f64) {
         let b = k / BLOCK;
         if b != self.block {
@@ -165,7 +165,7 @@ impl RunUpGrid {
         self.combine(k, em1, e)
     }
 
-    #[inline]
+    #[inline(always)]
     fn combine(&self, k: u64, block_em1: f64, block_exp: f64) -> (f64, f64, f64) {
         let d = self.table[(k % BLOCK) as usize];
         let em1 = block_em1 + block_exp * d;
@@ -217,7 +217,9 @@ fn table() -> &'static [[f64; 2]; TURN] {
 /// truth sub-step: a table of 256 angles and short polynomials, about a
 /// third of the instructions of libm's. |x| > 2¹⁸ and non-finite x go to
 /// libm.
-#[inline]
+/// Always inlined, like `Rotor::unbalance_force_and_rate_with`, which
+/// calls it in the truth's sub-step.
+#[inline(always)]
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() >= TABLE_MAX {
         return x.sin_cos();

@@ -720,7 +720,7 @@ impl TruthIntegrator {
     }
 
     /// Ω, Ω̇, φ at the start and the end of the sub-step from grid point k.
-    #[inline]
+    #[inline(always)]
     fn speeds(&mut self, k: u64) -> ([f64; 3], [f64; 3]) {
         let h = self.settings.step;
         match self.state.omega_input {
