@@ -144,7 +144,10 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   Session 14 left the paper step almost as it was (−1.4 % of its instructions; the 8-column and
   32-row tiles it tried were no faster: profile notes); its run of this script, at its
   last change: 6.6 µs against 113.0 µs (17.2×; filterpy's first round, under load, took
-  198.4 µs). Where
+  198.4 µs). Session 15 did not change the EKF (the same 111.9k instructions, the same
+  digests); its run gave 8.3 µs against 116.3 µs (14.1×), and five runs of
+  `modal_step_profile paper modal 200` after it 7.1–8.7 µs, against 6.1–7.3 µs for the same
+  code in session 14: our step's speed follows the machine's phase. Where
   the time goes now (perf samples of `modal_step_profile paper modal 400`, charged to the
   back end's parts on their stacks): the two sweeps 43 %, `U = P⁻ Hᵀ` 9 %, `W = P Λᵀ` of
   the small blocks 9 %, the big blocks' `Λ_I W[I, :]` 7 % and `P[:, J] Λ_Jᵀ` 5 %, the
@@ -188,19 +191,22 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   (40 predict terms, then 8 update terms), the back end's low-rank set-up `Y = P R`,
   `Rᵀ Y`, `Z` (fixed by the rank-20 compressed factor) and the 20 sub-steps' propagation
   (the contact law, the unbalance's `sin_cos`, the speed profile's `exp`).
-- Truth ≥ 50× numpy: NOT met in session 14's run, 48.8× (ours 64.5 ms, numpy's better
-  round 3.15 s), against 67.7× in session 13's (57.4 ms against 3.89 s) and 53–56× in
-  session 10's. Session 14 changed no truth code (only the `ekf` crate): the two
-  numbers move with the machine's phases, in opposite directions in this run. The FMI
-  overhead moved the same way (0.89 µs against 0.51 µs) with no FMU code changed.
+- Truth ≥ 50× numpy: met in session 15's run, 63.0× (ours 56.7 ms, numpy's better round
+  3.58 s), after NOT met in session 14's, 48.8× (64.5 ms against 3.15 s), and 67.7× in
+  session 13's (57.4 ms against 3.89 s), sessions 13 and 14 with the same truth code: the
+  two numbers move with the machine's phases, in opposite directions in session 14's run
+  (the FMI overhead moved with them, 0.51 → 0.89 → 0.56 µs, with no FMU code changed).
+  Session 15 took 5.6 % off the sub-step's instructions, bit for bit (profile notes);
+  the margin is still the machine's phase more than the code's.
 - Truth ≥ 50× numpy and ≥ 20 run-ups/s: both met on session 10's Zen 5 machine (AVX-512,
   where the Modal kernels' 8-row chunks fill one register; run-ups 36–40 per second, the
   truth 53–56× numpy), and on sessions 8–9's AVX2 EPYC 50× was met by 6.6 % and 20
-  run-ups/s was not (17.0). Modal (the default) takes 1,292 instructions per
-  sub-step since session 9 (1,502 in session 8, 2,447 at the start of session 6, 3,352 at
+  run-ups/s was not (17.0). Modal (the default) takes 1,215 instructions per
+  sub-step since session 15 (1,287–1,292 in sessions 9–14, 1,502 in session 8, 2,447 at the start of session 6, 3,352 at
   the start of session 5; out of contact the linear step with its probes ≈ 800, the rest
   ≈ 460: Hermite coefficients ≈ 50, the unbalance loop and formula ≈ 120, the contact loop
-  ≈ 40, carry checks ≈ 55). Session 8's quiet run (1,502 instructions): the loop 99.6 ms,
+  ≈ 40, carry checks ≈ 55, in session 9's count; session 15 inlined the unbalance formula,
+  −72). Session 8's quiet run (1,502 instructions): the loop 99.6 ms,
   48.7× numpy's 4.85 s, and 16.3 run-ups/s, each run-up with its own set-up. Session 9's
   first two runs were under heavy, varying load (numpy's own loop 5.06–7.20 s; Blocked,
   whose code did not change, 202–312 ms; 45.4× and 69.0×) and were discarded; its third
@@ -211,7 +217,8 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   loops per thread, 10 + 2 × 90 ms), against 1.12× in session 8 (two run-ups with their
   set-ups per thread) — as if the two vCPUs shared one core's vector units, which a run
   that is faster on one thread leaves less room to share; not identified without
-  hardware counters. Left: the external-force columns when the FMU input is 0, merging the small
+  hardware counters. Left: the external-force columns when the FMU input is 0 (the FMU's rotor
+  only: the paper preset of these benches has no external force), merging the small
   dense blocks of a plane into one chunk, the 2 × 2 rows' diagonals only on the chunks
   that hold them (about 16).
 - The paper scenario through the FMU (`fmu_paper_ekf_modal`) is met since session 6
@@ -257,7 +264,24 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
   3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
   times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 14 (same Zen 5 machine), bit for bit (the digests of
+PROFILE_NOTES = """Session 15 (same Zen 5 machine), truth sub-step, bit for bit (the state digest of
+`truth_profile modal 5.0` stays fa3f51d862de384e; the EKF's digests are still session 11's).
+A perf profile of the 5 s run-up (`perf record -e cpu-clock -F 20000` of `truth_profile
+modal 5.0`) put `Rotor::unbalance_force_and_rate_with` at 10.2 % and
+`TruthIntegrator::speeds` at 2.3 % of the samples, as functions of their own: they are
+called from the dispatched run of sub-steps but were not inlined into it, so they ran as
+baseline x86-64 code, a call each. They, the table `sin_cos` and the run-up grid's `at` and
+`combine` are now `#[inline(always)]`: the same operations (Rust does not contract a
+multiply and add), so the same bits. Callgrind (AVX2 code): `TruthIntegrator::run` of
+`truth_profile modal 0.8`, inclusive, 101.70M → 95.93M instructions (1,271 → 1,199 per
+sub-step), and this table's (0.8 s − 0.4 s) / 40,000 count 1,287 → 1,215. Tried and
+dropped: each group's rows summed in two accumulators (the Φ z terms, then the inputs,
+added at the end) to shorten the chain from one state to the next: no measurable
+difference (task-clock of 8 runs each, two rounds: 96.6 and 95.5 ms against 90.8 and
+96.7 ms for the build before), so the sub-step is not bound by that chain; it would also
+have moved the bits.
+
+Session 14 (same Zen 5 machine), bit for bit (the digests of
 `ekf/examples/process_digest` are still session 11's). The stabilised step, by a sampling
 profile of `modal_step_profile stabilised modal 40` (samples charged to the innermost ekf
 frame): the two sweeps 19 %, `Λ x` of the 20 sub-steps (`BlockDiagonalMatrix::mul_vec`)
