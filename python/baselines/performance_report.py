@@ -202,11 +202,11 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   where the Modal kernels' 8-row chunks fill one register; run-ups 36–40 per second, the
   truth 53–56× numpy), and on sessions 8–9's AVX2 EPYC 50× was met by 6.6 % and 20
   run-ups/s was not (17.0). Modal (the default) takes 1,215 instructions per
-  sub-step since session 15 (1,287–1,292 in sessions 9–14, 1,502 in session 8, 2,447 at the start of session 6, 3,352 at
-  the start of session 5; out of contact the linear step with its probes ≈ 800, the rest
+  sub-step since session 15 (1,287–1,292 in sessions 9–14, 1,502 in session 8, 2,447 at
+  the start of session 6, 3,352 at the start of session 5; out of contact the linear step with its probes ≈ 800, the rest
   ≈ 460: Hermite coefficients ≈ 50, the unbalance loop and formula ≈ 120, the contact loop
   ≈ 40, carry checks ≈ 55, in session 9's count; session 15 inlined the unbalance formula,
-  −72). Session 8's quiet run (1,502 instructions): the loop 99.6 ms,
+  its table sin/cos, `speeds` and the run-up grid: −72 in all). Session 8's quiet run (1,502 instructions): the loop 99.6 ms,
   48.7× numpy's 4.85 s, and 16.3 run-ups/s, each run-up with its own set-up. Session 9's
   first two runs were under heavy, varying load (numpy's own loop 5.06–7.20 s; Blocked,
   whose code did not change, 202–312 ms; 45.4× and 69.0×) and were discarded; its third

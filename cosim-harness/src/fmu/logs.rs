@@ -2,10 +2,10 @@
 //!
 //! Every FMU instance gets the harness's own logger callback (in the
 //! private module `fmu::raw`), which records each message here with the
-//! instance it came from. When an FMU call fails, the harness quotes the messages the
-//! instance logged during that call ([`mark`], [`summary_since`]). The
-//! buffer keeps the last [`CAPACITY`] messages, so a chatty FMU cannot grow
-//! memory on a long run.
+//! instance it came from. When an FMU call fails, the harness quotes the
+//! messages the instance logged during that call ([`mark`],
+//! [`summary_since`]). The buffer keeps the last [`CAPACITY`] messages, so a
+//! chatty FMU cannot grow memory on a long run.
 
 use std::collections::VecDeque;
 use std::sync::Mutex;
