@@ -399,6 +399,66 @@ fn accumulate_pairs_impl<const W: usize>(done: &[f64], rest: &mut [f64], coef: &
     }
 }
 
+/// The projector-norm bound ([`rotor_model::BlockDiagSettings::max_condition`])
+/// [`modal_basis`] also tries, beside rotor-model's default of 3.
+const LOOSE_MODAL_CONDITION: f64 = 10.0;
+
+/// How much larger than the default basis's cond(T) [`modal_basis`] lets
+/// the looser basis's be.
+const MODAL_CONDITION_GROWTH: f64 = 2.0;
+
+/// The largest dense block of the default basis for which [`modal_basis`]
+/// tries the looser bound.
+const LOOSE_MODAL_BLOCK: usize = 32;
+
+/// The modal coordinates' basis: `rotor_model::block_diagonalize` (largest
+/// projector norm of a 1 × 1 or 2 × 2 block 3), or, where that leaves dense
+/// blocks (larger than 2 × 2, none above [`LOOSE_MODAL_BLOCK`] states), the
+/// decomposition with the looser bound [`LOOSE_MODAL_CONDITION`] if its
+/// dense blocks cost less (`Σ b²`: the filter's work on a dense block is
+/// `O(b² n)`, on a 2 × 2 block `O(n)`) and its cond(T) is at most
+/// [`MODAL_CONDITION_GROWTH`] times the default's.
+///
+/// On the paper rotor the default keeps a block of 10 and one of 9 states
+/// (the modes near critical damping, cond(T) 137); with the bound 10 every
+/// block is 1 × 1 or 2 × 2 (52 and 10) at cond(T) 226, and the paper step
+/// takes 8 % less time (the two blocks' products were 12 % of it), with the
+/// same agreement with the physical filter (`tests/modal_equivalence.rs`,
+/// worst state 9.9e-8 against 1.0e-7). The bound 10 is not the default of
+/// the decomposition because it is worse on finer meshes
+/// (`examples/block_diagonal.rs` in rotor-model, `BD_KAPPA=10`): at 16
+/// elements one block of 10 instead of two of 12, but cond(T) 1.4e3 instead
+/// of 172 (rejected here by the growth bound); at 64 elements a block of
+/// 150 where the default's largest is 22 (rejected by the cost); at 128
+/// elements the same two blocks of 301 after 18.6 s instead of 5.5 s (not
+/// tried: blocks above [`LOOSE_MODAL_BLOCK`]). At 32 elements it is taken:
+/// blocks of 3, 10 and 12 instead of two of 16, cond(T) 1.3e3 against 748.
+/// The groupings follow the rounding of faer's eigenvectors, which depends
+/// on the SIMD instructions faer finds at run time (numbers of the Zen 5
+/// machine with AVX-512 of session 16).
+fn modal_basis(a: &DMatrix<f64>) -> Result<rotor_model::BlockDiagonal, rotor_model::ModelError> {
+    let cost = |bd: &rotor_model::BlockDiagonal| {
+        bd.block_sizes()
+            .iter()
+            .filter(|&&b| b > 2)
+            .map(|b| b * b)
+            .sum::<usize>()
+    };
+    let default = rotor_model::block_diagonalize(a)?;
+    let largest = default.block_sizes().into_iter().max().unwrap_or(0);
+    if largest <= 2 || largest > LOOSE_MODAL_BLOCK {
+        return Ok(default);
+    }
+    let loose = rotor_model::BlockDiagSettings {
+        max_condition: LOOSE_MODAL_CONDITION,
+        ..Default::default()
+    };
+    match rotor_model::block_diagonalize_with(a, &loose) {
+        Ok(bd) if cost(&bd) < cost(&default) && bd.condition <= MODAL_CONDITION_GROWTH * default.condition => Ok(bd),
+        _ => Ok(default),
+    }
+}
+
 /// The input terms of a sub-step, `Γ u + Σ_d Γ_d c_d` (eq. 17; the `Γ_d`,
 /// restricted to the unbalance columns, for the cubic Hermite input only),
 /// as one matrix `[Γ[:, cols] Γ_1 Γ_2 Γ_3 0…]` padded with zero columns
@@ -432,7 +492,7 @@ impl ModalForm {
         contact_cols: &[usize],
         input_cols: &[usize],
     ) -> Result<Self, EkfError> {
-        let bd = rotor_model::block_diagonalize(rotor.state_matrix()).map_err(|e| EkfError::BadSetting {
+        let bd = modal_basis(rotor.state_matrix()).map_err(|e| EkfError::BadSetting {
             name: "coordinates".into(),
             value: format!("modal ({e})"),
             reason: "a state matrix that block-diagonalises (rotor_model::block_diagonalize)",
@@ -1344,6 +1404,36 @@ mod tests {
 
     fn paper_rotor() -> Rotor {
         Rotor::new(presets::paper()).unwrap()
+    }
+
+    fn dense_cost(bd: &rotor_model::BlockDiagonal) -> usize {
+        bd.block_sizes().iter().filter(|&&b| b > 2).map(|b| b * b).sum()
+    }
+
+    /// `modal_basis` takes the looser bound on the paper rotor (fewer dense
+    /// states, cond(T) within the growth bound; on the Zen 5 machine of
+    /// session 16 no block larger than 2 × 2 at all) and keeps the default
+    /// at 16 elements, where the looser basis's cond(T) is 1.4e3 against
+    /// 172 (the docs of `modal_basis`). The groupings follow the rounding
+    /// of faer's eigenvectors, which depends on the SIMD path faer takes.
+    #[test]
+    fn modal_basis_takes_the_looser_bound_where_it_pays() {
+        let a = paper_rotor().state_matrix().clone();
+        let (default, chosen) = (rotor_model::block_diagonalize(&a).unwrap(), modal_basis(&a).unwrap());
+        assert!(dense_cost(&default) > 0, "default {:?}", default.block_sizes());
+        assert!(
+            dense_cost(&chosen) < dense_cost(&default),
+            "chosen {:?}",
+            chosen.block_sizes()
+        );
+        assert!(chosen.condition > default.condition, "the looser basis was taken");
+        assert!(chosen.condition <= MODAL_CONDITION_GROWTH * default.condition);
+        let a = Rotor::new(presets::paper_refined(2)).unwrap().state_matrix().clone();
+        assert_eq!(a.nrows(), 136, "16 elements");
+        let (default, chosen) = (rotor_model::block_diagonalize(&a).unwrap(), modal_basis(&a).unwrap());
+        assert!(dense_cost(&default) > 0, "default {:?}", default.block_sizes());
+        assert_eq!(chosen.block_sizes(), default.block_sizes());
+        assert_eq!(chosen.condition.to_bits(), default.condition.to_bits());
     }
 
     fn settings(substeps: usize, hold: InputHold) -> EstimatorSettings {

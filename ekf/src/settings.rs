@@ -31,7 +31,10 @@ pub enum Coordinates {
     /// `ζ = [η; k_s; μ]`: the paper's state (eq. 18).
     Physical,
     /// `ζ_m = [z; k_s; μ]` with `η = T z` and `T` the real block
-    /// diagonalisation of `A` (`rotor_model::block_diagonalize`): the
+    /// diagonalisation of `A` (`rotor_model::block_diagonalize`, or with a
+    /// looser bound on its blocks' projector norms where that leaves fewer
+    /// dense blocks at a cond(T) at most twice as large: on the paper
+    /// rotor only 1 × 1 and 2 × 2 blocks, cond(T) 226 against 137): the
     /// transition is block diagonal and the contact a rank-2 correction per
     /// plane, so the predict needs no `n × n` product
     /// ([`crate::ModalBackend`]). `H` becomes `m` dense rows of `T`.

@@ -701,6 +701,13 @@ mod tile {
         four_mut_ld(v, start, len, len)
     }
 
+    /// `C` slices of length `len ≤ ld`, at `start + t ld` (`t < C`), mutable.
+    #[inline(always)]
+    pub(super) fn columns_mut<const C: usize>(v: &mut [f64], start: usize, ld: usize, len: usize) -> [&mut [f64]; C] {
+        let mut cols = v[start..start + (C - 1) * ld + len].chunks_mut(ld);
+        core::array::from_fn(|_| &mut cols.next().expect("C columns")[..len])
+    }
+
     /// As [`four_ld`], mutable.
     #[inline(always)]
     pub(super) fn four_mut_ld(v: &mut [f64], start: usize, ld: usize, len: usize) -> [&mut [f64]; 4] {
@@ -752,6 +759,8 @@ mod tile {
     /// that the tile kernels are written once for both widths.
     pub(super) trait Reg: Copy {
         const LANES: usize;
+        /// The number of vector registers (16 ymm, 32 zmm).
+        const REGISTERS: usize;
         type V: Copy;
         fn zero(self) -> Self::V;
         fn splat(self, x: f64) -> Self::V;
@@ -767,6 +776,7 @@ mod tile {
 
     impl Reg for V3 {
         const LANES: usize = 4;
+        const REGISTERS: usize = 16;
         type V = __m256d;
         #[inline(always)]
         fn zero(self) -> __m256d {
@@ -1182,6 +1192,7 @@ mod wide {
 
     impl Reg for V4 {
         const LANES: usize = 8;
+        const REGISTERS: usize = 32;
         type V = __m512d;
         #[inline(always)]
         fn zero(self) -> __m512d {
@@ -1262,9 +1273,13 @@ mod wide {
         }
     }
 
-    /// As [`tile::rows_product`], in tiles of 16 or 8 rows, the last 5–7
-    /// rows as an 8-row tile ending at row `r1 - 1` (if there are 8 rows),
-    /// 1–4 rows (or 4–7 rows in all) by [`tile::rows_product`].
+    /// As [`tile::rows_product`], in tiles of 32 and 16 rows (16 and 8
+    /// chains of FMAs in flight: `P⁻ Hᵀ`, 74 × 74 by 4, took 6 % less time
+    /// in tiles of 32 than of 16, timed interleaved in one process), the
+    /// last 1–15 rows as a 16-row tile ending at row `r1 - 1`; below 16
+    /// rows in all, in tiles of 8, the last 5–7 rows as an 8-row tile
+    /// ending at row `r1 - 1` (if there are 8 rows), 1–4 rows (or 4–7
+    /// rows in all) by [`tile::rows_product`].
     #[inline(always)]
     pub(super) fn rows_product(
         simd: V4,
@@ -1276,9 +1291,20 @@ mod wide {
     ) {
         assert!(r1 >= r0 + 4, "at least 4 rows");
         let mut i = r0;
+        while i + 32 <= r1 {
+            panel_rows::<V4, 4>(simd, cols.clone(), g, i, out);
+            i += 32;
+        }
         while i + 16 <= r1 {
             panel_rows::<V4, 2>(simd, cols.clone(), g, i, out);
             i += 16;
+        }
+        if i < r1 && i >= r0 + 16 {
+            // the last 1–15 rows as a 16-row tile ending at row `r1 - 1`
+            // (the rows it repeats get the same values again): 8 chains of
+            // FMAs in flight where an 8-row and a 4-row tile had 4 each
+            panel_rows::<V4, 2>(simd, cols, g, r1 - 16, out);
+            return;
         }
         if i + 8 <= r1 {
             panel_rows::<V4, 1>(simd, cols.clone(), g, i, out);
@@ -1379,8 +1405,10 @@ fn group_starts(c: usize) -> impl Iterator<Item = usize> {
 /// in register tiles; larger ones go to faer, whose kernel is faster there
 /// (the 301-state blocks of the 128-element mesh: 6.8 ms a step against
 /// 10.0 ms in register tiles, `ekf_step/modal/128`), and sums
-/// the same chain (unit test `big_block_products_equal_faer`). The paper's
-/// blocks are 9 and 10, the finer meshes' up to 22 below 128 elements.
+/// the same chain (unit test `big_block_products_equal_faer`). The default
+/// basis of the paper rotor has blocks of 9 and 10 (the estimator's modal
+/// coordinates take one without, `rotor_process::modal_basis`), the finer
+/// meshes' up to 22 below 128 elements.
 const TILED_BLOCK: usize = 32;
 
 /// The instruction sets of the register-tile kernels of the big blocks,
@@ -1523,7 +1551,10 @@ const REGISTER_BLOCK: usize = 16;
 
 /// [`big_rows`] for a block of at most [`REGISTER_BLOCK`] states, in place
 /// by [`tile::block_rows`] with `V` registers of `R::LANES` rows per
-/// column: 4 columns of `W` at a time, the last `c mod 4` one by one.
+/// column: 8 columns of `W` at a time where the registers hold them
+/// (`8 V` chains of FMAs in flight; the blocks of 10 and 9 of the paper
+/// rotor's default basis took 9 % less time than by 4 columns, timed
+/// interleaved in one process), then 4, the last `c mod 4` one by one.
 #[cfg(target_arch = "x86_64")]
 fn rows_in_registers<R: tile::Reg + Tiles, const V: usize>(simd: R, blk: &BigBlock, w: &mut [f64], n: usize) {
     let (s, l, ld) = (blk.start, blk.len, n + 2);
@@ -1536,8 +1567,15 @@ fn rows_in_registers<R: tile::Reg + Tiles, const V: usize>(simd: R, blk: &BigBlo
     simd.run(
         #[inline(always)]
         || {
-            let grouped = c / 4 * 4;
-            for j0 in (0..grouped).step_by(4) {
+            // 8 columns only where their `8 V` accumulators, the block's
+            // column and the broadcast fit in the registers (AVX2: V = 1)
+            let by_eight = if 9 * V < R::REGISTERS { c / 8 * 8 } else { 0 };
+            for j0 in (0..by_eight).step_by(8) {
+                let mut eight = tile::columns_mut::<8>(wr, j0 * ld, ld, l);
+                tile::block_rows::<R, V, 8>(simd, lam, rows, &mut eight);
+            }
+            let grouped = by_eight + (c - by_eight) / 4 * 4;
+            for j0 in (by_eight..grouped).step_by(4) {
                 let mut four = tile::four_mut_ld(wr, j0 * ld, ld, l);
                 tile::block_rows::<R, V, 4>(simd, lam, rows, &mut four);
             }
