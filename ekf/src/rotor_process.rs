@@ -453,9 +453,41 @@ fn modal_basis(a: &DMatrix<f64>) -> Result<rotor_model::BlockDiagonal, rotor_mod
         max_condition: LOOSE_MODAL_CONDITION,
         ..Default::default()
     };
-    match rotor_model::block_diagonalize_with(a, &loose) {
-        Ok(bd) if cost(&bd) < cost(&default) && bd.condition <= MODAL_CONDITION_GROWTH * default.condition => Ok(bd),
-        _ => Ok(default),
+    let chosen = match rotor_model::block_diagonalize_with(a, &loose) {
+        Ok(bd) if cost(&bd) < cost(&default) && bd.condition <= MODAL_CONDITION_GROWTH * default.condition => bd,
+        _ => default,
+    };
+    Ok(chosen)
+}
+
+/// `bd` with its blocks reordered: those larger than 1 × 1 first, each
+/// group in its order (an exact permutation of the basis `T`'s columns).
+///
+/// The modal back end's sweep takes a run of rows without neighbours
+/// (1 × 1 blocks) with one product per entry and the rows of a 2 × 2
+/// block with three, in runs of 8 or 16 rows: with the coupled rows first
+/// they fall in the short rows of the lower half. On the paper rotor (10
+/// blocks of 2 × 2 spread over the 74 states) the step took 4–5 % less time
+/// with them first, timed interleaved in one process (session 16).
+fn coupled_first(bd: rotor_model::BlockDiagonal) -> rotor_model::BlockDiagonal {
+    let mut order: Vec<usize> = (0..bd.blocks.len()).collect();
+    order.sort_by_key(|&b| bd.blocks[b].len() == 1);
+    let perm: Vec<usize> = order.iter().flat_map(|&b| bd.blocks[b].clone()).collect();
+    let n = perm.len();
+    let mut blocks = Vec::with_capacity(order.len());
+    let mut start = 0;
+    for &b in &order {
+        let len = bd.blocks[b].len();
+        blocks.push(start..start + len);
+        start += len;
+    }
+    rotor_model::BlockDiagonal {
+        t: DMatrix::from_fn(n, n, |i, j| bd.t[(i, perm[j])]),
+        t_inv: DMatrix::from_fn(n, n, |i, j| bd.t_inv[(perm[i], j)]),
+        lambda: DMatrix::from_fn(n, n, |i, j| bd.lambda[(perm[i], perm[j])]),
+        eigenvalues: order.iter().map(|&b| bd.eigenvalues[b].clone()).collect(),
+        blocks,
+        ..bd
     }
 }
 
@@ -492,11 +524,13 @@ impl ModalForm {
         contact_cols: &[usize],
         input_cols: &[usize],
     ) -> Result<Self, EkfError> {
-        let bd = modal_basis(rotor.state_matrix()).map_err(|e| EkfError::BadSetting {
-            name: "coordinates".into(),
-            value: format!("modal ({e})"),
-            reason: "a state matrix that block-diagonalises (rotor_model::block_diagonalize)",
-        })?;
+        let bd = modal_basis(rotor.state_matrix())
+            .map(coupled_first)
+            .map_err(|e| EkfError::BadSetting {
+                name: "coordinates".into(),
+                value: format!("modal ({e})"),
+                reason: "a state matrix that block-diagonalises (rotor_model::block_diagonalize)",
+            })?;
         let n_eta = rotor.n_states();
         let p = planes.len();
         let n = n_eta + 2 * p;
@@ -1408,6 +1442,38 @@ mod tests {
 
     fn dense_cost(bd: &rotor_model::BlockDiagonal) -> usize {
         bd.block_sizes().iter().filter(|&&b| b > 2).map(|b| b * b).sum()
+    }
+
+    /// The reordered basis is a basis of the same block form: `Λ` zero off
+    /// the new blocks, `T⁻¹ T = I` and `T Λ T⁻¹ = A` as closely as before,
+    /// the same block sizes with every block larger than 1 × 1 first.
+    #[test]
+    fn coupled_first_keeps_the_decomposition() {
+        let a = paper_rotor().state_matrix().clone();
+        let bd = modal_basis(&a).unwrap();
+        let p = coupled_first(bd.clone());
+        let sizes = p.block_sizes();
+        let singles = sizes.iter().position(|&b| b == 1).unwrap();
+        assert!(sizes[singles..].iter().all(|&b| b == 1), "{sizes:?}");
+        let (mut s0, mut s1) = (bd.block_sizes(), sizes.clone());
+        s0.sort_unstable();
+        s1.sort_unstable();
+        assert_eq!(s0, s1);
+        let n = a.nrows();
+        let block = |i: usize| p.blocks.iter().position(|r| r.contains(&i)).unwrap();
+        for i in 0..n {
+            for j in 0..n {
+                if block(i) != block(j) {
+                    assert_eq!(p.lambda[(i, j)], 0.0, "({i}, {j})");
+                }
+            }
+        }
+        let eye = DMatrix::<f64>::identity(n, n);
+        let (e0, e1) = ((&bd.t_inv * &bd.t - &eye).amax(), (&p.t_inv * &p.t - &eye).amax());
+        assert!(e1 <= 2.0 * e0 + 1e-15, "T⁻¹ T - I: {e1:.2e} against {e0:.2e}");
+        let back = |d: &rotor_model::BlockDiagonal| (&d.t * &d.lambda * &d.t_inv - &a).amax() / a.amax();
+        let (r0, r1) = (back(&bd), back(&p));
+        assert!(r1 <= 2.0 * r0 + 1e-15, "T Λ T⁻¹ - A: {r1:.2e} against {r0:.2e}");
     }
 
     /// `modal_basis` takes the looser bound on the paper rotor (fewer dense
