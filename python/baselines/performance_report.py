@@ -176,7 +176,7 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   faer call) as the register-tile panel product on R padded to 4 zero columns, which is
   bit for bit but was slower (interleaved runs: 7.05–7.61 against 6.94–7.22 µs). The
   modal filter is opt-in
-  (`coordinates = "modal"`), not the default: it agrees with the physical filter to 1.1e-7
+  (`coordinates = "modal"`), not the default: it agrees with the physical filter to 9.9e-8
   relative in the state along the paper run into contact (test
   `ekf/tests/modal_equivalence.rs`, asserted 1e-6), not to 1e-12, because the per-block
   exponentials differ from the physical one at 1e-12 and the filter (R = 1e-12 m²)
@@ -264,7 +264,40 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
   3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
   times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 15 (same Zen 5 machine), truth sub-step, bit for bit (the state digest of
+PROFILE_NOTES = """Session 16 (same Zen 5 machine), EKF paper step, modal back end. Measured with a
+temporary in-process A/B harness (not committed): two estimators on the same record in
+one process, stepped alternately in batches of 10 steps, each batch timed, 1,200 batches
+a run, the ratio of the two variants' medians (two copies of the same build: 0.992–0.998).
+Per part, by temporary `Instant` timers around the back end's parts, of a 7.0 µs step:
+the update's sweep 1.66 µs, the predict's 1.47, `U = P⁻ Hᵀ` 0.67, `W = P Λᵀ` of the small
+blocks 0.55, the big blocks' rows `Λ_I W[I, :]` 0.50 and columns `P[:, J] Λ_Jᵀ` 0.36, the
+low-rank set-up 0.21. `ekf/examples/fma_rate.rs` puts one AVX-512 FMA at 1.2–1.3 ns of
+latency and 0.19–0.22 ns of throughput with 8–12 chains in flight (the same per
+instruction as AVX2, so twice the lanes; three runs in the session): `U`, 74 × 74 by 4,
+is 2,738 such FMAs, 0.52–0.60 µs, so it ran near that floor. Changed: (1) the estimator's modal basis (`modal_basis` in
+`ekf/src/rotor_process.rs`): where `block_diagonalize` leaves dense blocks of at most 32
+states, the decomposition with the looser bound 10 on the projector norm of a 1 × 1 or
+2 × 2 block is taken if its dense blocks cost less (`Σ b²`) at a cond(T) at most twice
+as large. On the paper rotor: no dense block left (52 of 1 × 1, 10 of 2 × 2), cond(T) 226
+against 137; the step 0.920× (the big blocks' 0.86 µs gone; `W = P Λᵀ` and the predict's
+sweep each about 0.15 µs dearer for the rows of the 2 × 2 blocks). (2) Those blocks first
+in the basis (an exact permutation of T), so that the sweep's rows with neighbours fall in
+the short rows of the lower half: 0.953–0.964×. (3) Bit for bit: `U` in 32-row tiles,
+the last rows as one 16-row tile (`U` 0.94×), and the big blocks' rows 8 columns at a time
+(0.91× of that part; the paper rotor has no big blocks any more, the finer meshes'
+`ModalRotorProblem` keeps them). (1) and (2) change the modal filter's bits, not its
+accuracy: `ekf/tests/modal_equivalence.rs` worst state 9.9e-8 against 1.0e-7 (paper) and
+1.48e-8 (stabilised, as before); `process_digest` modal paper x b563705c6475a1c4 P
+6533e3ff70ccfa4b, stabilised x 2fbc3e2ccbcc2b1c P abec5f0aa7f2a45d, physical unchanged.
+Whole process runs, interleaved (`modal_step_profile paper modal 60`, 20 each, session
+15's build against this one): median 6.52 → 5.71 µs (0.876×), fastest 5.77 → 4.85 µs.
+Tried and dropped: the mirror's 8 × 4 transpose in 512-bit registers (4 unpacks and 4
+two-source permutes instead of 4 extracts and two 4 × 4 transposes): 1.035×, slower; the
+small blocks' `W = P Λᵀ` in explicit 8-row pieces instead of the compiler's loops: 1.04×
+before (2), 1.12× after, slower; the finiteness test as `fma(x, 0, p)` instead of
+`p + (x − x)`: 0.99×, within the noise, not kept.
+
+Session 15 (same Zen 5 machine), truth sub-step, bit for bit (the state digest of
 `truth_profile modal 5.0` stays fa3f51d862de384e; the EKF's digests are still session 11's).
 A perf profile of the 5 s run-up (`perf record -e cpu-clock -F 20000` of `truth_profile
 modal 5.0`) put `Rotor::unbalance_force_and_rate_with` at 10.2 % and
