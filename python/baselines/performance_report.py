@@ -147,12 +147,27 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   198.4 µs). Session 15 did not change the EKF (the same 111.9k instructions, the same
   digests); its run gave 8.3 µs against 116.3 µs (14.1×), and five runs of
   `modal_step_profile paper modal 200` after it 7.1–8.7 µs, against 6.1–7.3 µs for the same
-  code in session 14: our step's speed follows the machine's phase. Where
-  the time goes now (perf samples of `modal_step_profile paper modal 400`, charged to the
-  back end's parts on their stacks): the two sweeps 43 %, `U = P⁻ Hᵀ` 9 %, `W = P Λᵀ` of
-  the small blocks 9 %, the big blocks' `Λ_I W[I, :]` 7 % and `P[:, J] Λ_Jᵀ` 5 %, the
-  low-rank set-up 3 %, the process model, the gain, the Cholesky factor and the rest of
-  the filter about 24 %. In session 12, where the
+  code in session 14: our step's speed follows the machine's phase. Session 16 changed
+  the estimator's modal basis (no dense block left on the paper rotor, its 2 × 2 blocks
+  first; the modal filter's bits change, its agreement with the physical one does not:
+  profile notes) and took 7.8 % off the paper step's instructions (111.9k → 103.2k) and
+  3.2 % off the stabilised one's (375.9k → 363.7k); interleaved whole-process runs
+  against session 15's build gave 0.876× (median 6.52 → 5.71 µs, fastest 4.85 µs, in a
+  fast phase of the machine) and 0.91× (9.77 → 8.91 µs, in a slow one). Its first run of
+  this script, in a slow phase (numpy's two rounds 5.63 and 3.04 s, the truth 36.0× numpy
+  with no truth code changed), gave 9.2 µs against filterpy's 107.7 µs (11.7×); the run
+  committed here is the second, decided on before it ran: 8.5 µs against 125.3 µs
+  (14.7×). Where the time went before session 16's basis (perf samples of
+  `modal_step_profile paper modal 400`, charged to the back end's parts on their
+  stacks): the two sweeps 43 %, `U = P⁻ Hᵀ` 9 %, `W = P Λᵀ` of the small blocks 9 %, the
+  big blocks' `Λ_I W[I, :]` 7 % and `P[:, J] Λ_Jᵀ` 5 %, the low-rank set-up 3 %, the
+  process model, the gain, the Cholesky factor and the rest of the filter about 24 %;
+  after it: the sweeps 54 %, `W = P Λᵀ` 12 %, `U` 10 %, the low-rank set-up 5 %, the rest
+  about 19 %. The FMA floor of the covariance kernels (`ekf/examples/fma_rate.rs`: 0.19–0.22
+  ns per 8-lane FMA with 8 or more chains in flight) is about 2 µs: the sweeps' lower
+  halves about 2,900 entries each with 5 (predict) and 8 (update) FMAs, `U` and `Y = P R`
+  74 × 74 by 4 and by 2; the ≤ 5 µs aim leaves the process model, the gain and the
+  sweeps' loads, stores and mirror about 3 µs. In session 12, where the
   time went (rdtsc around the back end's parts, TSC cycles at 2.6 GHz per step in
   contact): the update's sweep ≈ 3,200–3,700, the predict's sweep ≈ 2,700–3,000, the big
   blocks' products ≈ 2,400, `W = P Λᵀ` of the small blocks ≈ 950, `U = P⁻ Hᵀ` ≈ 1,300
@@ -185,7 +200,8 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cheaper with the paper step: 767k → 506k instructions (process model 399k → 194k in
   session 5, the rest in session 6, bit for bit), 443.5k in session 13 and 375.9k in
   session 14 (the model's unused pairs neither written nor read, `Λ x` of the sub-steps
-  vectorised: profile notes), 3.36× the paper step's 111.9k. In time it was 3.3–4.6× in
+  vectorised: profile notes), 3.36× the paper step's 111.9k; 363.7k and 3.53× the paper
+  step's 103.2k since session 16's basis. In time it was 3.3–4.6× in
   session 13's three runs of this script: its bench and the paper one run minutes apart,
   and the machine's speed changes in between. Its largest items now are the two sweeps
   (40 predict terms, then 8 update terms), the back end's low-rank set-up `Y = P R`,
@@ -197,7 +213,9 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   two numbers move with the machine's phases, in opposite directions in session 14's run
   (the FMI overhead moved with them, 0.51 → 0.89 → 0.56 µs, with no FMU code changed).
   Session 15 took 5.6 % off the sub-step's instructions, bit for bit (profile notes);
-  the margin is still the machine's phase more than the code's.
+  the margin is still the machine's phase more than the code's. Session 16 did not change
+  the truth code; its two runs of this script gave 36.0× (84.3 ms against 3.04 s, NOT met)
+  and 67.2× (78.6 ms against 5.29 s, met; the committed run).
 - Truth ≥ 50× numpy and ≥ 20 run-ups/s: both met on session 10's Zen 5 machine (AVX-512,
   where the Modal kernels' 8-row chunks fill one register; run-ups 36–40 per second, the
   truth 53–56× numpy), and on sessions 8–9's AVX2 EPYC 50× was met by 6.6 % and 20
