@@ -61,6 +61,16 @@ fn time(chains: usize, f: impl Fn() -> f64) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// One line per `(chains, ns per FMA)` of `rows`, for registers of `lanes`.
+fn print_rows(isa: &str, lanes: usize, rows: &[(usize, f64)]) {
+    for &(c, ns) in rows {
+        println!(
+            "{isa:6} ({lanes} lanes), {c:2} chains: {ns:.3} ns, {:.1} FMA lanes per ns",
+            lanes as f64 / ns
+        );
+    }
+}
+
 fn main() {
     println!("ns per FMA instruction (fastest of 5 runs of {ITERATIONS} iterations)");
     if let Some(simd) = V4::try_new() {
@@ -70,12 +80,7 @@ fn main() {
             (8, time(8, || chains_avx512::<8>(simd))),
             (12, time(12, || chains_avx512::<12>(simd))),
         ];
-        for (c, ns) in rows {
-            println!(
-                "avx512 (8 lanes), {c:2} chains: {ns:.3} ns, {:.1} FMA lanes per ns",
-                8.0 / ns
-            );
-        }
+        print_rows("avx512", 8, &rows);
     } else {
         println!("avx512: not on this CPU");
     }
@@ -85,12 +90,7 @@ fn main() {
             (8, time(8, || chains_avx2::<8>(simd))),
             (12, time(12, || chains_avx2::<12>(simd))),
         ];
-        for (c, ns) in rows {
-            println!(
-                "avx2   (4 lanes), {c:2} chains: {ns:.3} ns, {:.1} FMA lanes per ns",
-                4.0 / ns
-            );
-        }
+        print_rows("avx2", 4, &rows);
     } else {
         println!("avx2: not on this CPU");
     }

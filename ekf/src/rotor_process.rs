@@ -437,13 +437,6 @@ const LOOSE_MODAL_BLOCK: usize = 32;
 /// on the SIMD instructions faer finds at run time (numbers of the Zen 5
 /// machine with AVX-512 of session 16).
 fn modal_basis(a: &DMatrix<f64>) -> Result<rotor_model::BlockDiagonal, rotor_model::ModelError> {
-    let cost = |bd: &rotor_model::BlockDiagonal| {
-        bd.block_sizes()
-            .iter()
-            .filter(|&&b| b > 2)
-            .map(|b| b * b)
-            .sum::<usize>()
-    };
     let default = rotor_model::block_diagonalize(a)?;
     let largest = default.block_sizes().into_iter().max().unwrap_or(0);
     if largest <= 2 || largest > LOOSE_MODAL_BLOCK {
@@ -454,10 +447,19 @@ fn modal_basis(a: &DMatrix<f64>) -> Result<rotor_model::BlockDiagonal, rotor_mod
         ..Default::default()
     };
     let chosen = match rotor_model::block_diagonalize_with(a, &loose) {
-        Ok(bd) if cost(&bd) < cost(&default) && bd.condition <= MODAL_CONDITION_GROWTH * default.condition => bd,
+        Ok(bd)
+            if dense_cost(&bd) < dense_cost(&default) && bd.condition <= MODAL_CONDITION_GROWTH * default.condition =>
+        {
+            bd
+        }
         _ => default,
     };
     Ok(chosen)
+}
+
+/// `Σ b²` over the blocks of `bd` larger than 2 × 2 ([`modal_basis`]).
+fn dense_cost(bd: &rotor_model::BlockDiagonal) -> usize {
+    bd.block_sizes().iter().filter(|&&b| b > 2).map(|b| b * b).sum()
 }
 
 /// `bd` with its blocks reordered: those larger than 1 × 1 first, each
@@ -1438,10 +1440,6 @@ mod tests {
 
     fn paper_rotor() -> Rotor {
         Rotor::new(presets::paper()).unwrap()
-    }
-
-    fn dense_cost(bd: &rotor_model::BlockDiagonal) -> usize {
-        bd.block_sizes().iter().filter(|&&b| b > 2).map(|b| b * b).sum()
     }
 
     /// The reordered basis is a basis of the same block form: `Λ` zero off
