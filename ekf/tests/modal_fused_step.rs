@@ -1,21 +1,30 @@
 //! The fused step of `ModalBackend` (`Backend::prior_cross_covariance` +
-//! `Backend::fused_covariance`: `P⁻` and `U = P⁻ Hᵀ`, the gate decided
-//! first, then the Joseph update, in one call of the filter) against the
-//! same filter taking the separate path (`predict_covariance`, then
-//! `cross_covariance` and `joseph_update`, on the same back end), along the
-//! paper's forward-whirl run into contact, with outliers (gated) and
-//! non-finite samples (skipped, the fallback path) injected. Run with
-//! `--release`.
+//! `Backend::fused_covariance`: `U`, the gate decided first, then the
+//! Joseph update, in one call of the filter) against the same filter taking
+//! the separate path (`predict_covariance`, then `cross_covariance` and
+//! `joseph_update`, on the same back end), along the paper's forward-whirl
+//! run into contact, with outliers (gated) and non-finite samples (skipped,
+//! the fallback path) injected. Run with `--release`.
 //!
-//! The two paths run the same kernels on the same operands: the fused
-//! step forms `P⁻` by the predict's sweep, takes `U = P⁻ Hᵀ` by the same
-//! panel product as `cross_covariance`, and `P⁺` by the same Joseph sweep
-//! as `joseph_update`. Asserted: state, covariance and NIS equal bit for
-//! bit at every step, every step's outcome, the work counters and the gate
-//! counters identical. (Until session 11 the fused `U` came from the old
-//! `P`, algebraically equal; the paths then differed by up to 2e-11 here,
-//! and at 128 elements the difference made the fused filter diverge:
-//! `modal_fine_mesh.rs`.)
+//! `ModalBackend::two_sweeps()` runs the same kernels on the same operands
+//! as the separate path: it forms `P⁻` by the predict's sweep, takes
+//! `U = P⁻ Hᵀ` by the same panel product as `cross_covariance`, and `P⁺`
+//! by the same Joseph sweep as `joseph_update`. Asserted: state,
+//! covariance and NIS equal bit for bit at every step, every step's
+//! outcome, the work counters and the gate counters identical.
+//!
+//! The default `ModalBackend` takes, on this rotor (its estimator basis has
+//! only 1 × 1 and 2 × 2 blocks), `U` from the old `P` and `P⁺` in one sweep
+//! without forming `P⁻`, with the Joseph form of the gain `U S⁻¹` in `m`
+//! rank terms (session 17). Asserted: the same outcomes and counters, and
+//! at every step every state within 1e-12 of its standard deviation and
+//! every covariance entry within 1e-12 of `√(P_ii P_jj)` of the separate
+//! path's (measured: 5.6e-18 and 2.0e-14 for `paper`, 6.9e-14 and 2.4e-14
+//! for `stabilised`; rounding of the same sums in another order; printed),
+//! and that the two paths do differ in their bits (the one-sweep path is
+//! taken). (Until session 11 the fused `U` came from the old `P` on every
+//! base; on the 128-element mesh, with blocks of 301 states, the
+//! difference made the fused filter diverge: `modal_fine_mesh.rs`.)
 
 use ekf::{ContactForceEstimator, Coordinates, EstimatorSettings, ModalBackend, StepStatus};
 mod common;
@@ -45,17 +54,33 @@ fn sample(k: usize, sigma: f64) -> Vec<f64> {
     z
 }
 
+/// How the fused filter's result is compared with the separate path's.
+#[derive(Clone, Copy, PartialEq)]
+enum Agreement {
+    /// `ModalBackend::two_sweeps()`: the same bits.
+    Bits,
+    /// The default `ModalBackend` (one sweep): within 1e-12, scaled.
+    Rounding,
+}
+
 /// Runs both filters over the record, checking at every step that the
-/// outcome, the state, the covariance and the NIS are the same bits;
-/// returns the number of gated and skipped samples.
-fn compare(settings: EstimatorSettings) -> (u64, u64) {
+/// outcome is the same and that the state, the covariance and the NIS
+/// agree as `agreement` asks; returns the number of gated and skipped
+/// samples and the number of steps whose covariance differs in its bits.
+fn compare(settings: EstimatorSettings, agreement: Agreement) -> (u64, u64, usize) {
     let settings = EstimatorSettings {
         coordinates: Coordinates::Modal,
         ..settings
     };
     let sigma = settings.sigma_r;
-    let mut fused = ContactForceEstimator::new(rotor(), settings.clone(), ModalBackend::default()).unwrap();
+    let backend = match agreement {
+        Agreement::Bits => ModalBackend::two_sweeps(),
+        Agreement::Rounding => ModalBackend::default(),
+    };
+    let mut fused = ContactForceEstimator::new(rotor(), settings.clone(), backend).unwrap();
     let mut plain = ContactForceEstimator::new(rotor(), settings, Unfused::default()).unwrap();
+    let mut differ = 0;
+    let (mut worst_x, mut worst_p) = (0.0f64, 0.0f64);
     for k in 0..END {
         let z = sample(k, sigma);
         let (sf, sp) = (fused.step(&z).unwrap(), plain.step(&z).unwrap());
@@ -64,15 +89,41 @@ fn compare(settings: EstimatorSettings) -> (u64, u64) {
             std::mem::discriminant(&sp),
             "step {k}: {sf:?} vs {sp:?}"
         );
-        assert_eq!(nis(&sf).map(f64::to_bits), nis(&sp).map(f64::to_bits), "step {k}: NIS");
-        assert_eq!(
-            bits(fused.state().iter()),
-            bits(plain.state().iter()),
-            "step {k}: state"
-        );
         let (pf, pp) = (fused.filter().covariance(), plain.filter().covariance());
-        assert_eq!(bits(pf.iter()), bits(pp.iter()), "step {k}: covariance");
         assert_eq!(pf, &pf.transpose(), "step {k}: fused P exactly symmetric");
+        differ += usize::from(bits(pf.iter()) != bits(pp.iter()));
+        if agreement == Agreement::Bits {
+            assert_eq!(nis(&sf).map(f64::to_bits), nis(&sp).map(f64::to_bits), "step {k}: NIS");
+            assert_eq!(
+                bits(fused.state().iter()),
+                bits(plain.state().iter()),
+                "step {k}: state"
+            );
+            assert_eq!(bits(pf.iter()), bits(pp.iter()), "step {k}: covariance");
+            continue;
+        }
+        if let (Some(a), Some(b)) = (nis(&sf), nis(&sp)) {
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "step {k}: NIS {a} vs {b}");
+        }
+        for (i, (a, b)) in fused.state().iter().zip(plain.state().iter()).enumerate() {
+            let sd = pp[(i, i)].sqrt();
+            worst_x = worst_x.max((a - b).abs() / sd);
+            assert!((a - b).abs() <= 1e-12 * sd, "step {k}: state {i}: {a} vs {b} (σ {sd})");
+        }
+        for j in 0..pp.ncols() {
+            for i in j..pp.nrows() {
+                let scale = (pp[(i, i)] * pp[(j, j)]).sqrt();
+                let d = (pf[(i, j)] - pp[(i, j)]).abs();
+                worst_p = worst_p.max(d / scale);
+                assert!(
+                    d <= 1e-12 * scale,
+                    "step {k}: P[{i}, {j}] differs by {d:e}, scale {scale:e}"
+                );
+            }
+        }
+    }
+    if agreement == Agreement::Rounding {
+        println!("worst: state {worst_x:.2e} of its σ, P {worst_p:.2e} of √(P_ii P_jj)");
     }
     assert_eq!(fused.filter().stats(), plain.filter().stats());
     assert_eq!(fused.filter().gated_updates(), plain.filter().gated_updates());
@@ -80,20 +131,38 @@ fn compare(settings: EstimatorSettings) -> (u64, u64) {
     (
         fused.filter().gated_updates(),
         fused.filter().stats().skipped_measurements,
+        differ,
     )
 }
 
 #[test]
 fn paper_fused_step_equals_the_separate_steps() {
-    let (gated, skipped) = compare(EstimatorSettings::paper());
+    let (gated, skipped, _) = compare(EstimatorSettings::paper(), Agreement::Bits);
     println!("paper: gated {gated}, skipped {skipped}");
     assert_eq!(skipped, 9, "NaN samples 0, 89, …, 712");
 }
 
 #[test]
 fn stabilised_fused_step_equals_the_separate_steps() {
-    let (gated, skipped) = compare(EstimatorSettings::stabilised());
+    let (gated, skipped, _) = compare(EstimatorSettings::stabilised(), Agreement::Bits);
     println!("stabilised: gated {gated}, skipped {skipped}");
     assert_eq!(skipped, 9, "NaN samples 0, 89, …, 712");
     assert!(gated >= 1, "the outliers are gated");
+}
+
+#[test]
+fn paper_one_sweep_step_agrees_with_the_separate_steps() {
+    let (gated, skipped, differ) = compare(EstimatorSettings::paper(), Agreement::Rounding);
+    println!("paper, one sweep: gated {gated}, skipped {skipped}, {differ} steps differ in their bits");
+    assert_eq!(skipped, 9, "NaN samples 0, 89, …, 712");
+    assert!(differ >= END / 2, "the one-sweep path is taken: {differ} steps differ");
+}
+
+#[test]
+fn stabilised_one_sweep_step_agrees_with_the_separate_steps() {
+    let (gated, skipped, differ) = compare(EstimatorSettings::stabilised(), Agreement::Rounding);
+    println!("stabilised, one sweep: gated {gated}, skipped {skipped}, {differ} steps differ in their bits");
+    assert_eq!(skipped, 9, "NaN samples 0, 89, …, 712");
+    assert!(gated >= 1, "the outliers are gated");
+    assert!(differ >= END / 2, "the one-sweep path is taken: {differ} steps differ");
 }

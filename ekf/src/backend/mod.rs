@@ -125,7 +125,10 @@ pub enum Observation<'a> {
 /// Contract: `p` is exactly symmetric on entry; every output covariance is
 /// written to `out` (the filter swaps it in only if it is finite, so a
 /// diverged filter keeps its last finite `P`) and is exactly symmetric on
-/// return (the filter's "symmetrise P after each step").
+/// return (the filter's "symmetrise P after each step"). Between two calls
+/// of [`Backend::prepare`], `q` is the same matrix in every call (the
+/// filter's `Q`, fixed when it is built), so a back end may keep products
+/// of it.
 pub trait Backend: std::fmt::Debug {
     /// Name used in reports and bench ids, e.g. `"dense-faer"`.
     fn name(&self) -> String;
@@ -162,8 +165,13 @@ pub trait Backend: std::fmt::Debug {
     /// be the product with the `P⁻` that [`Backend::fused_covariance`]
     /// updates, to rounding of that product: the Joseph form
     /// `P⁻ - K Uᵀ - U Kᵀ + K S Kᵀ` forgives errors in `K` but not a `U`
-    /// that belongs to another `P⁻` (an algebraically equal `U` computed
-    /// from the old `P` made the modal filter diverge at 128 elements).
+    /// that belongs to another `P⁻`. An algebraically equal `U` computed
+    /// from the old `P` meets this only where the sums it reorders do not
+    /// cancel much: it made the modal filter diverge at 128 elements
+    /// (blocks of 301 states), and [`crate::ModalBackend`] takes it only
+    /// where `Λ` has 1 × 1 and nearly normal 2 × 2 blocks. A back end that
+    /// does not form `P⁻` here may return `true` for a `P⁻` that is not
+    /// finite: [`Backend::fused_covariance`] then reports `out` not finite.
     /// Returns `false` (leaving `u` unspecified) if the back end has no
     /// fused path for this `f` and `h`: the filter then calls
     /// [`Backend::predict_covariance`], [`Backend::cross_covariance`] and

@@ -37,13 +37,36 @@
 //! (`V = K S / 2 - U`, the structured back end's rank-`2m` Joseph form) by
 //! the same tiled sweep in its plain mode, where each entry's chain starts
 //! from `P⁻` ([`joseph_sweep`]). `Ekf::step` runs predict and update in one
-//! call ([`Backend::prior_cross_covariance`], [`Backend::fused_covariance`])
-//! with the same kernels on the same operands as the separate predict and
-//! update, so the two paths agree bit for bit. (Until session 11 the fused
-//! step took `U` from the old `P` and appended the update's terms to the
-//! predict's sweep, one sweep fewer; that `U` is not the product with the
-//! `P⁻` the sweep forms, and on the 128-element mesh the difference made
-//! the filter lose positive definiteness: `docs/performance.md`.)
+//! call ([`Backend::prior_cross_covariance`], [`Backend::fused_covariance`]).
+//!
+//! Where every block of `Λ` is 1 × 1 or 2 × 2 and no 2 × 2 block is far
+//! from normal ([`departure_2x2`], at most [`ONE_SWEEP_DEPARTURE`]; the
+//! estimator's basis of the paper rotor), the fused step does not form
+//! `P⁻` (session 17):
+//!
+//! ```text
+//! U  = Λ (P (Λᵀ Hᵀ)) + A (Bᵀ Hᵀ) + Q Hᵀ    = P⁻ Hᵀ,  A = [L | Z], B = [Z | L]
+//! N  = G S G - 2 G,  G = S⁻¹               m × m
+//! P⁺ = Λ W + Q + [L | Z | U] [Z | L | U N]ᵀ   one sweep, rank 2r + m
+//! ```
+//!
+//! (`Q Hᵀ` kept between steps), one sweep instead of two. `P⁻ + U N Uᵀ` is
+//! the Joseph form `P⁻ - K Uᵀ - U Kᵀ + K S Kᵀ` of the gain `K = U G`
+//! exactly, with `m` rank terms instead of the `2m` of `[K | V] [V | K]ᵀ`
+//! (which holds for any `K`); `U G` is the filter's gain to rounding, and
+//! the Joseph form is stationary in the gain there. This `U` is not the
+//! product with the `P⁻` that the two-sweep path forms, only equal to it to
+//! rounding of the reordered sums: measured against the separate predict
+//! and update along the paper's run into contact, 5.6e-18 of a state's
+//! standard deviation and 2.0e-14 of `√(P_ii P_jj)` (paper), 6.9e-14 and
+//! 2.4e-14 (stabilised; `tests/modal_fused_step.rs`). On every other
+//! base, and with [`ModalBackend::two_sweeps`] on every base, the fused
+//! step runs the same kernels on the same operands as the separate
+//! predict and update, so the two paths agree bit for bit. (Until session
+//! 11 the fused step took `U` from the old `P` on every base; with the
+//! 301-state blocks of the 128-element mesh that `U` differed from the
+//! product with the sweep's `P⁻` by 1e-9, and the filter lost positive
+//! definiteness: `docs/performance.md`.)
 //!
 //! Other Jacobians (dense, base plus columns, sparse implicit) are handed to
 //! the structured faer back end.
@@ -72,6 +95,12 @@ pub struct BlockDiagonalMatrix {
     diag: Vec<f64>,
     sub: Vec<f64>,
     sup: Vec<f64>,
+    /// The same for `Λᵀ`: `sub_t[i] = Λ[i-1, i]`, `sup_t[i] = Λ[i+1, i]`.
+    sub_t: Vec<f64>,
+    sup_t: Vec<f64>,
+    /// The largest departure from normality ([`departure_2x2`]) of the
+    /// 2 × 2 blocks (1 without any).
+    small_departure: f64,
     /// `diag` with 1 on the rows of blocks larger than 2: the modal
     /// sweep's diagonal, whose `W` holds `Λ W` on those rows.
     diag_sweep: Vec<f64>,
@@ -92,6 +121,29 @@ fn coupled_prefix(sub: &[f64], sup: &[f64]) -> Vec<u32> {
         c.push(last + u32::from(*l != 0.0 || *u != 0.0));
     }
     c
+}
+
+/// Henrici's departure from normality of a 2 × 2 matrix `b` after the
+/// diagonal similarity that balances its off-diagonal entries (to
+/// `±√|b₀₁ b₁₀|`), as the ratio `‖b‖_F² / (|λ₁|² + |λ₂|²)`: 1 for a
+/// scaled rotation or a triangular matrix, larger the more the entries'
+/// products cancel; `∞` for a nilpotent one. The balancing matters
+/// because the modal basis scales each block's two coordinates freely (a
+/// complex pair of the paper rotor is `[[0.962, 68.6], [-0.00035, 0.962]]`,
+/// a rotation in coordinates of very different sizes), and rounding
+/// errors, relative to each operation, do not see such a scaling.
+fn departure_2x2(b: &DMatrix<f64>) -> f64 {
+    let (a, d) = (b[(0, 0)], b[(1, 1)]);
+    let bc = b[(0, 1)] * b[(1, 0)];
+    let f = a * a + d * d + 2.0 * bc.abs();
+    let (tr, det) = (a + d, a * d - bc);
+    // |λ₁|² + |λ₂|²: 2 |det| for a complex pair, tr² - 2 det for real roots
+    let eig = if tr * tr < 4.0 * det {
+        2.0 * det.abs()
+    } else {
+        tr * tr - 2.0 * det
+    };
+    if eig == 0.0 { f64::INFINITY } else { f / eig }
 }
 
 /// A block `Λ_J` larger than 2 of a [`BlockDiagonalMatrix`], laid out for
@@ -185,12 +237,24 @@ impl BlockDiagonalMatrix {
             .map(|(s, b)| BigBlock::new(*s, b))
             .collect();
         let coupled = coupled_prefix(&sub, &sup);
+        let (mut sub_t, mut sup_t) = (vec![0.0; n], vec![0.0; n]);
+        // Λᵀ[i, i-1] = Λ[i-1, i], Λᵀ[i, i+1] = Λ[i+1, i]
+        sub_t[1..].copy_from_slice(&sup[..n - 1]);
+        sup_t[..n - 1].copy_from_slice(&sub[1..]);
+        let small_departure = placed
+            .iter()
+            .filter(|(_, b)| b.nrows() == 2)
+            .map(|(_, b)| departure_2x2(b))
+            .fold(1.0, f64::max);
         Ok(Self {
             n,
             blocks: placed,
             diag,
             sub,
             sup,
+            sub_t,
+            sup_t,
+            small_departure,
             diag_sweep,
             big,
             coupled,
@@ -290,19 +354,37 @@ impl BlockDiagonalMatrix {
 
     /// `dst ← Λ src` on `k` columns (each of length `n`): `O(n b̄ k)`.
     fn apply_left(&self, src: &[f64], dst: &mut [f64], k: usize) {
+        self.apply(false, src, dst, k);
+    }
+
+    /// `dst ← Λᵀ src` on `k` columns, as [`BlockDiagonalMatrix::apply_left`].
+    fn apply_left_transposed(&self, src: &[f64], dst: &mut [f64], k: usize) {
+        self.apply(true, src, dst, k);
+    }
+
+    fn apply(&self, transposed: bool, src: &[f64], dst: &mut [f64], k: usize) {
         let n = self.n;
+        let (sub, sup) = if transposed {
+            (&self.sub_t, &self.sup_t)
+        } else {
+            (&self.sub, &self.sup)
+        };
         pulp::Arch::new().dispatch(TriLeft {
             diag: &self.diag,
-            sub: &self.sub,
-            sup: &self.sup,
+            sub,
+            sup,
             src,
             dst,
             n,
             k,
         });
+        if self.big.is_empty() {
+            return;
+        }
         for (s, b) in self.blocks.iter().filter(|(_, b)| b.nrows() > SMALL) {
             let l = b.nrows();
             let bv = MatRef::from_column_major_slice(b.as_slice(), l, l);
+            let bv = if transposed { bv.transpose() } else { bv };
             let sv = MatRef::from_column_major_slice(src, n, k).submatrix(*s, 0, l, k);
             let dv = MatMut::from_column_major_slice_mut(dst, n, k).submatrix_mut(*s, 0, l, k);
             matmul(dv, Accum::Replace, bv, sv, 1.0, Par::Seq);
@@ -1849,7 +1931,46 @@ pub struct ModalBackend {
     /// The update's rank terms `[K | V | K]` (`n × 3m`; `A = [K | V]`,
     /// `B = [V | K]`).
     update_terms: DMatrix<f64>,
+    /// Take the fused step with two sweeps (`P⁻`, then `P⁺` from it) even
+    /// where one would do ([`ModalBackend::two_sweeps`]).
+    two_sweeps: bool,
+    /// Whether the last [`Backend::prior_cross_covariance`] took `U` from
+    /// the old `P` (one sweep to `P⁺`) rather than from a formed `P⁻`.
+    one_sweep: bool,
+    /// `Q Hᵀ` with the `Q` and `H` it was made for.
+    noise: Option<NoiseProduct>,
+    /// `G = Λᵀ Hᵀ`, `X = P G` (`n × m`) and `Bᵀ Hᵀ` (`2r × m`) of the
+    /// one-sweep `U`.
+    g: DMatrix<f64>,
+    x: DMatrix<f64>,
+    bh: DMatrix<f64>,
+    /// The one sweep's `N = G S G - 2 G`, the Cholesky factor of `S` and
+    /// `G = S⁻¹` (`m × m`).
+    core: DMatrix<f64>,
+    chol: DMatrix<f64>,
+    inverse: DMatrix<f64>,
 }
+
+/// `Q Hᵀ` (`n × m`) of the one-sweep `U`, for the `H` of the `Hᵀ` kept
+/// (dropped when that is made again) and, in debug builds, with the `Q`
+/// (which the filter holds fixed: [`Backend`]'s contract).
+#[derive(Debug, Clone)]
+struct NoiseProduct {
+    #[cfg(debug_assertions)]
+    q: DMatrix<f64>,
+    qh: DMatrix<f64>,
+}
+
+/// The one-sweep fused step is taken only where every block of `Λ` is
+/// 1 × 1 or 2 × 2 and no 2 × 2 block departs from normality
+/// ([`departure_2x2`]) by more than this: each entry of `Λ P Λᵀ` is then a
+/// sum of at most four products without much cancellation from `Λ`, so
+/// `U` from the old `P` stays within a few roundings of the product with
+/// the `P⁻` the sweep forms (measured on the paper rotor, whose largest
+/// departure is 2.8: the module docs). The bound is a judgement, not a
+/// proof: it keeps out what failed before (blocks of hundreds of states)
+/// and strongly non-normal pairs.
+const ONE_SWEEP_DEPARTURE: f64 = 10.0;
 
 /// `Hᵀ` (`n × m`, column major) for the panel product `U = P⁻ Hᵀ`, with
 /// the `H` it was made for (compared bitwise: one memcmp, stricter than
@@ -1915,6 +2036,19 @@ fn joseph_sweep(
 }
 
 impl ModalBackend {
+    /// A modal back end whose fused step always forms `P⁻` by a sweep and
+    /// takes `U = P⁻ Hᵀ` from it, then `P⁺` by a second sweep: the
+    /// separate predict and update bit for bit, on every base. The default
+    /// back end does so only where `Λ` has blocks larger than 2 × 2 or
+    /// ill-conditioned 2 × 2 blocks, and elsewhere takes `U` from the old
+    /// `P` and `P⁺` in one sweep (the module docs).
+    pub fn two_sweeps() -> Self {
+        Self {
+            two_sweeps: true,
+            ..Self::default()
+        }
+    }
+
     /// The predict's low-rank set-up: the active pairs among the first
     /// `pairs` of `values` into
     /// `left[:, ..r] = L`, `rr = R`, then `Y = P R` and
@@ -2047,6 +2181,131 @@ impl ModalBackend {
         lower_sweep(inputs, out.as_mut_slice())
     }
 
+    /// `U = P⁻ Hᵀ` without forming `P⁻ = Λ P Λᵀ + A Bᵀ + Q`
+    /// (`A = [L | Z]`, `B = [Z | L]` of [`ModalBackend::low_rank_terms`],
+    /// already set up): `U = Λ (P (Λᵀ Hᵀ)) + A (Bᵀ Hᵀ) + Q Hᵀ`, one panel
+    /// product `n × n` by `n × m` and `O(n m (b̄ + r))` more; `Q Hᵀ` is
+    /// kept between steps.
+    fn cross_covariance_from_old(
+        &mut self,
+        p: &DMatrix<f64>,
+        base: &BlockDiagonalMatrix,
+        q: &DMatrix<f64>,
+        h: &DMatrix<f64>,
+        u: &mut DMatrix<f64>,
+    ) {
+        let (m, n) = h.shape();
+        let k = 2 * self.rank;
+        if !self.ht.as_ref().is_some_and(|c| c.fits(h)) {
+            self.ht = Some(Transposed {
+                h: h.clone(),
+                ht: h.transpose(),
+            });
+            // made for the `H` of the `Hᵀ` kept
+            self.noise = None;
+        }
+        let ht = &self.ht.as_ref().expect("set above").ht;
+        #[cfg(debug_assertions)]
+        if let Some(c) = &self.noise {
+            debug_assert!(c.q == *q, "the filter's Q changed between steps");
+        }
+        if self.noise.is_none() {
+            let mut qh = DMatrix::zeros(n, m);
+            panel_product(q.as_slice(), ht.as_slice(), qh.as_mut_slice(), n, m);
+            self.noise = Some(NoiseProduct {
+                #[cfg(debug_assertions)]
+                q: q.clone(),
+                qh,
+            });
+        }
+        if self.g.shape() != (n, m) {
+            self.g = DMatrix::zeros(n, m);
+            self.x = DMatrix::zeros(n, m);
+        }
+        base.apply_left_transposed(ht.as_slice(), self.g.as_mut_slice(), m);
+        panel_product(p.as_slice(), self.g.as_slice(), self.x.as_mut_slice(), n, m);
+        base.apply_left(self.x.as_slice(), u.as_mut_slice(), m);
+        *u += &self.noise.as_ref().expect("set above").qh;
+        if k > 0 {
+            if self.bh.shape() != (k, m) {
+                self.bh = DMatrix::zeros(k, m);
+            }
+            let a = MatRef::from_column_major_slice(&self.left.as_slice()[..n * k], n, k);
+            let b = MatRef::from_column_major_slice(&self.right.as_slice()[..n * k], n, k);
+            matmul(
+                MatMut::from_column_major_slice_mut(self.bh.as_mut_slice(), k, m),
+                Accum::Replace,
+                b.transpose(),
+                MatRef::from_column_major_slice(ht.as_slice(), n, m),
+                1.0,
+                Par::Seq,
+            );
+            matmul(
+                MatMut::from_column_major_slice_mut(u.as_mut_slice(), n, m),
+                Accum::Add,
+                a,
+                MatRef::from_column_major_slice(self.bh.as_slice(), k, m),
+                1.0,
+                Par::Seq,
+            );
+        }
+    }
+
+    /// The one sweep's rank terms after the predict's, in place:
+    /// `left[:, ..k] = [L | Z | U]`, `right[:, ..k] = [Z | L | U N]` with
+    /// `N = G S G - 2 G`, `G = S⁻¹` (by the Cholesky factor of `S`): the
+    /// Joseph form `P⁻ - K Uᵀ - U Kᵀ + K S Kᵀ` of the gain `K = U G`,
+    /// `P⁻ + U N Uᵀ`, rank `m` instead of `2m`. Returns `k = 2r + m`, or
+    /// `None` if `S` is not positive definite.
+    ///
+    /// `U G` is the filter's gain `U S⁻¹` to rounding of the solve, and the
+    /// Joseph form is stationary in the gain at `U S⁻¹` (its change is
+    /// `(K' - K) S (K' - K)ᵀ`), so `P⁺` is that of the filter's gain to
+    /// second order in that rounding.
+    fn one_sweep_terms(&mut self, u: &DMatrix<f64>, s: &DMatrix<f64>) -> Option<usize> {
+        let (n, m) = u.shape();
+        let r2 = 2 * self.rank;
+        let k = r2 + m;
+        if self.left.ncols() < k {
+            // once: room for the update's terms after every pair's
+            let cols = self.left.ncols().max(r2) + m;
+            self.left.resize_horizontally_mut(cols, 0.0);
+            self.right.resize_horizontally_mut(cols, 0.0);
+        }
+        if self.core.shape() != (m, m) {
+            self.core = DMatrix::zeros(m, m);
+            self.chol = DMatrix::zeros(m, m);
+            self.inverse = DMatrix::zeros(m, m);
+        }
+        crate::validate::cholesky(s, &mut self.chol).ok()?;
+        let g = &mut self.inverse;
+        g.fill_with_identity();
+        for c in 0..m {
+            crate::validate::cholesky_solve_in_place(&self.chol, &mut g.as_mut_slice()[c * m..(c + 1) * m]);
+        }
+        // N = G S G - 2 G, exactly symmetric (G S into the factor's room)
+        self.chol.gemm(1.0, g, s, 0.0);
+        self.core.gemm(1.0, &self.chol, g, 0.0);
+        for c in 0..m {
+            for a in c..m {
+                let v = 0.5 * (self.core[(a, c)] + self.core[(c, a)]) - (g[(a, c)] + g[(c, a)]);
+                self.core[(a, c)] = v;
+                self.core[(c, a)] = v;
+            }
+        }
+        let (a, b) = (self.left.as_mut_slice(), self.right.as_mut_slice());
+        a[r2 * n..k * n].copy_from_slice(u.as_slice());
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut b[r2 * n..k * n], n, m),
+            Accum::Replace,
+            MatRef::from_column_major_slice(u.as_slice(), n, m),
+            MatRef::from_column_major_slice(self.core.as_slice(), m, m),
+            1.0,
+            Par::Seq,
+        );
+        Some(k)
+    }
+
     /// `out ← Λ P Λᵀ + L Zᵀ + Z Lᵀ + Q`.
     fn predict_block_low_rank(
         &mut self,
@@ -2074,6 +2333,7 @@ impl Backend for ModalBackend {
         self.h = vec![0.0; (n + 2) * n];
         self.prior = DMatrix::zeros(n, n);
         self.update_terms = DMatrix::zeros(n, 3 * m);
+        self.noise = None;
     }
 
     fn predict_covariance(&mut self, p: &DMatrix<f64>, f: Jacobian<'_>, q: &DMatrix<f64>, out: &mut DMatrix<f64>) {
@@ -2110,15 +2370,20 @@ impl Backend for ModalBackend {
         let _finite = joseph_sweep(p, k, u, s, &mut self.update_terms, out);
     }
 
-    /// For [`Jacobian::BlockLowRank`] and a dense `H`: `P⁻` by the predict's
-    /// sweep, kept for [`Backend::fused_covariance`], then `U = P⁻ Hᵀ` by
-    /// the panel product. `U` is that of the `P⁻` the update starts from;
-    /// computing it from the old `P` instead (`Λ (P Λᵀ Hᵀ) + …`, one sweep
-    /// fewer) differs from it by the rounding of `Λ P Λᵀ`, which the Joseph
-    /// form does not forgive: with the 301-state blocks of the 128-element
-    /// mesh, 1e-9 of `U` (`docs/performance.md`), and the filter lost
-    /// positive definiteness in 5 steps. Returns `false` (the filter then
-    /// takes the separate path, which reports it) if `P⁻` is not finite.
+    /// For [`Jacobian::BlockLowRank`] and a dense `H`: where the base allows
+    /// the one-sweep step (the module docs), `U` from the old `P`
+    /// (`cross_covariance_from_old`) and nothing else;
+    /// otherwise `P⁻` by the predict's sweep, kept for
+    /// [`Backend::fused_covariance`], then `U = P⁻ Hᵀ` by the panel
+    /// product. That `U` is that of the `P⁻` the update starts from; the
+    /// one from the old `P` differs from it by the rounding of `Λ P Λᵀ`,
+    /// which the Joseph form does not forgive where it is large: with the
+    /// 301-state blocks of the 128-element mesh, 1e-9 of `U`
+    /// (`docs/performance.md`), and the filter lost positive definiteness
+    /// in 5 steps. On the two-sweep path, returns `false` (the filter then
+    /// takes the separate path, which reports it) if `P⁻` is not finite;
+    /// the one-sweep path leaves that to [`Backend::fused_covariance`]'s
+    /// test of `P⁺`, which a non-finite `P⁻` makes non-finite too.
     fn prior_cross_covariance(
         &mut self,
         p: &DMatrix<f64>,
@@ -2132,6 +2397,11 @@ impl Backend for ModalBackend {
         };
         let n = p.nrows();
         self.low_rank_terms(p, base, values, pairs);
+        self.one_sweep = !self.two_sweeps && base.big.is_empty() && base.small_departure <= ONE_SWEEP_DEPARTURE;
+        if self.one_sweep {
+            self.cross_covariance_from_old(p, base, q, hm, u);
+            return true;
+        }
         let mut prior = std::mem::take(&mut self.prior);
         if prior.shape() != (n, n) {
             prior = DMatrix::zeros(n, n);
@@ -2148,16 +2418,32 @@ impl Backend for ModalBackend {
     /// `P⁺` from the `P⁻` of [`Backend::prior_cross_covariance`] by the
     /// Joseph form's sweep (the module docs), or `P⁻` itself if the
     /// measurement was gated (`update` `None`): the separate predict and
-    /// update, bit for bit.
+    /// update, bit for bit. On the one-sweep path, `P⁺` by the predict's
+    /// sweep with the update's terms appended, or `P⁻` by the predict's
+    /// sweep if gated (the separate predict's bits).
     fn fused_covariance(
         &mut self,
-        _p: &DMatrix<f64>,
-        _f: Jacobian<'_>,
-        _q: &DMatrix<f64>,
+        p: &DMatrix<f64>,
+        f: Jacobian<'_>,
+        q: &DMatrix<f64>,
         _h: Observation<'_>,
         update: Option<UpdateTerms<'_>>,
         out: &mut DMatrix<f64>,
     ) -> bool {
+        if self.one_sweep {
+            let Jacobian::BlockLowRank { base, .. } = f else {
+                unreachable!("the one-sweep step is taken only for a block-low-rank Jacobian");
+            };
+            let k = match update {
+                None => 2 * self.rank,
+                Some(UpdateTerms { u, s, .. }) => match self.one_sweep_terms(u, s) {
+                    Some(k) => k,
+                    // the filter factored S; here it is not positive definite
+                    None => return false,
+                },
+            };
+            return self.sweep(p, base, q, k, out);
+        }
         match update {
             None => {
                 // checked finite by the sweep that formed it
@@ -2300,6 +2586,121 @@ mod tests {
                 x % n,
                 x / n
             );
+        }
+    }
+
+    #[test]
+    fn departure_from_normality_of_2x2_blocks() {
+        let m = |a: f64, b: f64, c: f64, d: f64| DMatrix::from_row_slice(2, 2, &[a, b, c, d]);
+        let close = |x: f64, want: f64| (x - want).abs() <= 1e-12 * want;
+        // a scaled rotation, the same in coordinates of very different
+        // sizes (a complex pair of the paper rotor), a diagonal and a
+        // triangular matrix: normal once balanced
+        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+        assert!(close(departure_2x2(&m(0.9 * c, 0.9 * s, -0.9 * s, 0.9 * c)), 1.0));
+        assert!(close(departure_2x2(&m(0.962, 68.6, -0.00035, 0.962)), 1.0));
+        assert!(close(departure_2x2(&m(0.5, 0.0, 0.0, -0.2)), 1.0));
+        assert!(close(departure_2x2(&m(0.5, 3.0, 0.0, 0.4)), 1.0));
+        // a complex pair with unequal diagonal: |λ|² = det = 0.05 + 1 = 1.05,
+        // ‖b‖_F² balanced = 1 + 0.0025 + 2 = 3.0025
+        assert!(close(departure_2x2(&m(1.0, 1.0, -1.0, 0.05)), 3.0025 / 2.1));
+        // strongly non-normal: kept from the one-sweep step
+        // (eigenvalues ±0.1 i: |λ|² = 0.01 + 0.01, ‖b‖_F² = 4.02)
+        assert!(close(departure_2x2(&m(1.0, 1.01, -1.0, -1.0)), 4.02 / 0.02));
+        assert!(departure_2x2(&m(1.0, 1.01, -1.0, -1.0)) > ONE_SWEEP_DEPARTURE);
+        assert_eq!(departure_2x2(&m(0.0, 1.0, 0.0, 0.0)), f64::INFINITY);
+    }
+
+    /// A base with blocks of at most 2 × 2 (those of [`sample_base`]
+    /// without its 5 × 5 and 6 × 6 blocks).
+    fn small_base() -> BlockDiagonalMatrix {
+        let blocks = sample_base()
+            .blocks()
+            .filter(|(_, b)| b.nrows() <= SMALL)
+            .map(|(_, b)| b.clone())
+            .collect();
+        BlockDiagonalMatrix::new(blocks).unwrap()
+    }
+
+    #[test]
+    fn transposed_block_products_equal_dense_ones() {
+        for base in [sample_base(), small_base()] {
+            let n = base.dim();
+            let x = DMatrix::from_fn(n, 3, |i, j| v(i, j, 0.7));
+            let mut got = DMatrix::zeros(n, 3);
+            base.apply_left_transposed(x.as_slice(), got.as_mut_slice(), 3);
+            let want = base.to_dense().transpose() * &x;
+            assert!((&got - &want).amax() <= 1e-15 * x.amax() * 4.0);
+        }
+    }
+
+    /// The fused step's `U` and `P⁺`: on a base with a block larger than
+    /// 2 × 2 the default back end takes the two sweeps, bit for bit those
+    /// of [`ModalBackend::two_sweeps`]; on a base of small blocks it takes
+    /// `U` from the old `P` and `P⁺` in one sweep, within rounding of the
+    /// dense `P⁻ Hᵀ` and Joseph form (2e-14 of the largest entry: sums of
+    /// at most `n` products, in another order).
+    #[test]
+    fn one_sweep_step_where_the_blocks_allow_it() {
+        for (base, one) in [(sample_base(), false), (small_base(), true)] {
+            let n = base.dim();
+            let m = 2;
+            let a = DMatrix::from_fn(n, n, |i, j| v(i, j, 0.5));
+            let p = &a * a.transpose() + DMatrix::identity(n, n);
+            let b = DMatrix::from_fn(n, n, |i, j| v(i, j, 1.5));
+            let q = &b * b.transpose() * 0.01;
+            let values = DMatrix::from_fn(n, 4, |i, j| v(i, j, 0.9));
+            let f = Jacobian::BlockLowRank {
+                base: &base,
+                values: &values,
+                pairs: 2,
+            };
+            let hm = DMatrix::from_fn(m, n, |i, j| v(i, j, 2.5));
+            let h = Observation::Dense(&hm);
+            let r = DMatrix::identity(m, m) * 0.1;
+            let mut dense_f = base.to_dense();
+            dense_f.gemm(1.0, &values.columns(0, 2), &values.columns(2, 2).transpose(), 1.0);
+            let prior = &dense_f * &p * dense_f.transpose() + &q;
+            let want_u = &prior * hm.transpose();
+            let s = &hm * &want_u + &r;
+            let gain = &want_u * s.clone().try_inverse().unwrap();
+            let ikh = DMatrix::identity(n, n) - &gain * &hm;
+            let want_p = &ikh * &prior * ikh.transpose() + &gain * &r * gain.transpose();
+            let mut results = Vec::new();
+            for mut backend in [ModalBackend::default(), ModalBackend::two_sweeps()] {
+                backend.prepare(n, m);
+                let mut u = DMatrix::zeros(n, m);
+                assert!(backend.prior_cross_covariance(&p, f, &q, h, &mut u));
+                assert_eq!(backend.one_sweep, one && !backend.two_sweeps);
+                let err = (&u - &want_u).amax() / want_u.amax();
+                assert!(err <= 2e-14, "U: relative difference {err:e}");
+                let terms = UpdateTerms {
+                    gain: &gain,
+                    r: &r,
+                    u: &u,
+                    s: &s,
+                };
+                let mut out = DMatrix::zeros(n, n);
+                assert!(backend.fused_covariance(&p, f, &q, h, Some(terms), &mut out));
+                // relative to P⁻, the size of the terms the Joseph form sums
+                // (here P⁺ is 28 times smaller)
+                let err = (&out - &want_p).amax() / prior.amax();
+                assert!(err <= 2e-14, "P⁺: difference {err:e} of the largest entry of P⁻");
+                assert_eq!(out, out.transpose(), "exactly symmetric");
+                // gated: P⁻
+                let mut gated = DMatrix::zeros(n, n);
+                assert!(backend.prior_cross_covariance(&p, f, &q, h, &mut u));
+                assert!(backend.fused_covariance(&p, f, &q, h, None, &mut gated));
+                let err = (&gated - &prior).amax() / prior.amax();
+                assert!(err <= 2e-14, "P⁻: relative difference {err:e}");
+                results.push((u, out, gated));
+            }
+            let same =
+                |x: &DMatrix<f64>, y: &DMatrix<f64>| x.iter().zip(y.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
+            let ((u0, p0, g0), (u1, p1, g1)) = (&results[0], &results[1]);
+            assert_eq!(same(u0, u1), !one, "U of the two paths the same bits: {}", !one);
+            assert_eq!(same(p0, p1), !one, "P⁺ of the two paths the same bits: {}", !one);
+            assert!(same(g0, g1), "the gated P⁻ is the predict's sweep on both paths");
         }
     }
 
