@@ -22,11 +22,15 @@
 //! path's (measured: 5.6e-18 and 2.0e-14 for `paper`, 6.9e-14 and 2.4e-14
 //! for `stabilised`; rounding of the same sums in another order; printed),
 //! and that the two paths do differ in their bits (the one-sweep path is
-//! taken). (Until session 11 the fused `U` came from the old `P` on every
-//! base; on the 128-element mesh, with blocks of 301 states, the
-//! difference made the fused filter diverge: `modal_fine_mesh.rs`.)
+//! taken; where this CPU's basis has blocks larger than 2 × 2, as under
+//! valgrind's AVX2, that they do not). (Until session 11 the fused `U`
+//! came from the old `P` on every base; on the 128-element mesh, with
+//! blocks of 301 states, the difference made the fused filter diverge:
+//! `modal_fine_mesh.rs`.)
 
-use ekf::{ContactForceEstimator, Coordinates, EstimatorSettings, ModalBackend, StepStatus};
+use ekf::{
+    ContactForceEstimator, Coordinates, EstimatorSettings, JacobianStructure, ModalBackend, ProcessModel, StepStatus,
+};
 mod common;
 use common::{Unfused, bits, paper_rotor as rotor, paper_truth_to_0_8s as truth};
 
@@ -128,10 +132,19 @@ fn compare(settings: EstimatorSettings, agreement: Agreement) -> (u64, u64, usiz
     assert_eq!(fused.filter().stats(), plain.filter().stats());
     assert_eq!(fused.filter().gated_updates(), plain.filter().gated_updates());
     assert_eq!(fused.filter().gate_reopened(), plain.filter().gate_reopened());
+    let one_sweep = match fused.filter().process().jacobian_structure() {
+        JacobianStructure::BlockLowRank { base, .. } => base.allows_one_sweep(),
+        _ => false,
+    };
+    if agreement == Agreement::Rounding && !one_sweep {
+        // this CPU's basis has larger blocks: the default takes two sweeps
+        println!("the basis does not allow one sweep here (blocks larger than 2 x 2)");
+        assert_eq!(differ, 0, "two sweeps: the separate path's bits");
+    }
     (
         fused.filter().gated_updates(),
         fused.filter().stats().skipped_measurements,
-        differ,
+        if one_sweep { differ } else { END },
     )
 }
 

@@ -352,6 +352,17 @@ impl BlockDiagonalMatrix {
         Self::new(blocks).expect("identity blocks")
     }
 
+    /// Whether the default [`ModalBackend`]'s fused step takes `U` from the
+    /// old `P` and `P⁺` in one sweep on this base: every block 1 × 1 or
+    /// 2 × 2, and no 2 × 2 block far from normal (Henrici's departure
+    /// `‖b‖_F² / (|λ₁|² + |λ₂|²)` after balancing its off-diagonal entries
+    /// at most 10). Otherwise it takes two sweeps, bit for bit the separate
+    /// predict and update. The estimator's basis of a rotor depends on the
+    /// SIMD path faer takes, so the answer can differ between CPUs.
+    pub fn allows_one_sweep(&self) -> bool {
+        self.big.is_empty() && self.small_departure <= ONE_SWEEP_DEPARTURE
+    }
+
     /// `dst ← Λ src` on `k` columns (each of length `n`): `O(n b̄ k)`.
     fn apply_left(&self, src: &[f64], dst: &mut [f64], k: usize) {
         self.apply(false, src, dst, k);
@@ -2397,7 +2408,7 @@ impl Backend for ModalBackend {
         };
         let n = p.nrows();
         self.low_rank_terms(p, base, values, pairs);
-        self.one_sweep = !self.two_sweeps && base.big.is_empty() && base.small_departure <= ONE_SWEEP_DEPARTURE;
+        self.one_sweep = !self.two_sweeps && base.allows_one_sweep();
         if self.one_sweep {
             self.cross_covariance_from_old(p, base, q, hm, u);
             return true;
