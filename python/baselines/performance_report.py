@@ -163,7 +163,19 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   big blocks' `Λ_I W[I, :]` 7 % and `P[:, J] Λ_Jᵀ` 5 %, the low-rank set-up 3 %, the
   process model, the gain, the Cholesky factor and the rest of the filter about 24 %;
   after it: the sweeps 54 %, `W = P Λᵀ` 12 %, `U` 10 %, the low-rank set-up 5 %, the rest
-  about 19 %. The FMA floor of the covariance kernels (`ekf/examples/fma_rate.rs`: 0.19–0.22
+  about 19 %. Session 17 took the update's sweep out where the estimator's basis allows it
+  (every block 1 × 1 or 2 × 2, the 2 × 2 blocks nearly normal: the paper rotor's since
+  session 16): `U` from the old P and P⁺ in one sweep, the Joseph form of the gain `U S⁻¹`
+  in m = 4 rank terms (profile notes); in-process A/B runs 0.919–0.941× against the two
+  sweeps, whole-process runs against session 16's build median 8.46 → 7.95 µs, fastest
+  5.93 → 5.49 µs. Its run of this script (the committed one, decided on before it ran):
+  6.8 µs against filterpy's 108.1 µs (16.0×; filterpy's first round took 154.8 µs). Where
+  the time goes now (perf samples): the sweep 36 %, `U`'s panel product `P (Λᵀ Hᵀ)` 11 %,
+  `W = P Λᵀ` 11 %, the rest of `U` 7 %, the update's terms (`S⁻¹`, `U N`) 6 %, the
+  low-rank set-up 3 %, the process model, `S`, the gain and the rest of the filter about
+  26 %. Callgrind does not see the one sweep: under valgrind faer runs its AVX2 code,
+  whose basis of the paper rotor keeps blocks of 3, 3 and 4 states, and there the default
+  takes the two sweeps (103.4k instructions, 103.2k in session 16). The FMA floor of the covariance kernels (`ekf/examples/fma_rate.rs`: 0.19–0.22
   ns per 8-lane FMA with 8 or more chains in flight) is about 2 µs: the sweeps' lower
   halves about 2,900 entries each with 5 (predict) and 8 (update) FMAs, `U` and `Y = P R`
   74 × 74 by 4 and by 2; the ≤ 5 µs aim leaves the process model, the gain and the
@@ -180,7 +192,8 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   predict, P⁺ kept as P⁻ plus a rank-2m term) leaves P⁺ unformed after a step, which
   `Ekf::covariance` returns and the P-metric projection reads every step; session 14
   measured it at about 0.5 µs net (the update's sweep 1.7 µs in the step, 8 more terms in
-  the predict's sweep 1.0 µs: profile notes), not done.
+  the predict's sweep 1.0 µs: profile notes), not done. Session 17 removed a sweep the
+  other way, within the step (P⁻ unformed, P⁺ formed), on bases without larger blocks.
   There are no hardware counters
   in this VM and valgrind runs only the AVX2 code, so the rate is an estimate: session 9's
   code (its own kernels AVX2 only) did its 117k instructions in 6.39 µs, about 18 per ns.
@@ -201,7 +214,8 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   session 5, the rest in session 6, bit for bit), 443.5k in session 13 and 375.9k in
   session 14 (the model's unused pairs neither written nor read, `Λ x` of the sub-steps
   vectorised: profile notes), 3.36× the paper step's 111.9k; 363.7k and 3.53× the paper
-  step's 103.2k since session 16's basis. In time it was 3.3–4.6× in
+  step's 103.2k since session 16's basis (AVX2 counts: session 17's one sweep is not on
+  that path); 3.59× in session 17's run (24.2 µs). In time it was 3.3–4.6× in
   session 13's three runs of this script: its bench and the paper one run minutes apart,
   and the machine's speed changes in between. Its largest items now are the two sweeps
   (40 predict terms, then 8 update terms), the back end's low-rank set-up `Y = P R`,
@@ -215,7 +229,9 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   Session 15 took 5.6 % off the sub-step's instructions, bit for bit (profile notes);
   the margin is still the machine's phase more than the code's. Session 16 did not change
   the truth code; its two runs of this script gave 36.0× (84.3 ms against 3.04 s, NOT met)
-  and 67.2× (78.6 ms against 5.29 s, met; the committed run).
+  and 67.2× (78.6 ms against 5.29 s, met; the committed run). Session 17 did not change it
+  either; its run gave 35.3× (85.2 ms against 3.00 s, NOT met; numpy's first round took
+  4.56 s).
 - Truth ≥ 50× numpy and ≥ 20 run-ups/s: both met on session 10's Zen 5 machine (AVX-512,
   where the Modal kernels' 8-row chunks fill one register; run-ups 36–40 per second, the
   truth 53–56× numpy), and on sessions 8–9's AVX2 EPYC 50× was met by 6.6 % and 20
@@ -282,7 +298,36 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
   3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
   times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 16 (same Zen 5 machine), EKF paper step, modal back end. Measured with a
+PROFILE_NOTES = """Session 17 (same Zen 5 machine), EKF paper step, modal back end. Changed:
+where the estimator's basis has only 1 × 1 and 2 × 2 blocks and every 2 × 2 block is nearly
+normal (`BlockDiagonalMatrix::allows_one_sweep`: Henrici's departure `‖b‖_F² / (|λ₁|² +
+|λ₂|²)` after balancing the off-diagonal entries at most 10; the paper rotor's largest is
+2.8), the fused step takes `U = Λ (P (Λᵀ Hᵀ)) + A (Bᵀ Hᵀ) + Q Hᵀ` from the old P (`A = [L |
+Z]`, `B = [Z | L]`; Q Hᵀ kept between steps: the `Backend` contract now says Q is fixed
+between `prepare` calls) and P⁺ in one sweep with the predict's rank terms and
+`U N Uᵀ`, `N = G S G − 2 G`, `G = S⁻¹`: the Joseph form of the gain `U G`, m = 4 rank terms
+instead of the 2m of `[K | V] [V | K]ᵀ`, and stationary in the gain, so the filter's gain
+`U S⁻¹` differs from `U G` only to second order in P⁺. This is session 10's one-sweep step
+again (dropped in session 11 for the 128-element mesh, whose 301-state blocks made the old
+P's `U` differ from the sweep's by 1e-9), now only where an entry of `Λ P Λᵀ` is a sum of
+at most four products; elsewhere, and with `ModalBackend::two_sweeps()`, the fused step
+takes the two sweeps, bit for bit the separate path. Measured with a temporary in-process
+A/B harness (two estimators on the same record stepped alternately in batches of 10):
+the paper step 0.919–0.941× of `two_sweeps()` (three runs; medians 5.73 → 5.39 µs in a
+fast phase, 8.77 → 8.26 µs in a slow one), of which the m update terms 0.934–0.939×
+against the same one sweep with 2m; stabilised 0.989–0.993×. Against the separate path
+(`ekf/tests/modal_fused_step.rs`, asserted 1e-12, the worst printed): states 5.6e-18 of
+their σ and P 2.0e-14 of `√(P_ii P_jj)` (paper), 6.9e-14 and 2.4e-14 (stabilised);
+`ekf/tests/modal_equivalence.rs` unchanged (9.92e-8, 1.48e-8); `process_digest` modal paper x
+868473f275f40f60 P ececb2d17c593165, stabilised x c35495a2ebcaae03 P c7f989f967fcfaf9,
+physical unchanged. Whole-process runs, interleaved (`modal_step_profile paper modal 60`,
+20 each, session 16's build against this one): median 8.46 → 7.95 µs, fastest 5.93 →
+5.49 µs. Callgrind does not see it (valgrind's AVX2 basis keeps blocks of 3, 3 and 4
+states: the two sweeps, 103.4k instructions). Tried and dropped: `S⁻¹` as `L⁻ᵀ L⁻¹` with
+one division per column instead of four triangular solves: within the noise (perf
+shares of the update's terms and the solves 7.1 + 3.7 + 2.1 → 9.3 + 1.0 + 1.5 %), not kept.
+
+Session 16 (same Zen 5 machine), EKF paper step, modal back end. Measured with a
 temporary in-process A/B harness (not committed): two estimators on the same record in
 one process, stepped alternately in batches of 10 steps, each batch timed, 1,200 batches
 a run, the ratio of the two variants' medians (two copies of the same build: 0.992–0.998).
