@@ -1948,10 +1948,10 @@ pub struct ModalBackend {
     /// Whether the last [`Backend::prior_cross_covariance`] took `U` from
     /// the old `P` (one sweep to `P⁺`) rather than from a formed `P⁻`.
     one_sweep: bool,
-    /// `Q Hᵀ` with the `Q` and `H` it was made for.
+    /// `Q Hᵀ` for the `H` of `ht`.
     noise: Option<NoiseProduct>,
-    /// `G = Λᵀ Hᵀ`, `X = P G` (`n × m`) and `Bᵀ Hᵀ` (`2r × m`) of the
-    /// one-sweep `U`.
+    /// `Λᵀ Hᵀ` (`g`), `X = P Λᵀ Hᵀ` (`n × m`) and `Bᵀ Hᵀ` (`2r × m`) of
+    /// the one-sweep `U`.
     g: DMatrix<f64>,
     x: DMatrix<f64>,
     bh: DMatrix<f64>,
@@ -2051,8 +2051,9 @@ impl ModalBackend {
     /// takes `U = P⁻ Hᵀ` from it, then `P⁺` by a second sweep: the
     /// separate predict and update bit for bit, on every base. The default
     /// back end does so only where `Λ` has blocks larger than 2 × 2 or
-    /// ill-conditioned 2 × 2 blocks, and elsewhere takes `U` from the old
-    /// `P` and `P⁺` in one sweep (the module docs).
+    /// 2 × 2 blocks far from normal, and elsewhere takes `U` from the old
+    /// `P` and `P⁺` in one sweep ([`BlockDiagonalMatrix::allows_one_sweep`],
+    /// the module docs).
     pub fn two_sweeps() -> Self {
         Self {
             two_sweeps: true,
@@ -2403,6 +2404,7 @@ impl Backend for ModalBackend {
         h: Observation<'_>,
         u: &mut DMatrix<f64>,
     ) -> bool {
+        self.one_sweep = false;
         let (Jacobian::BlockLowRank { base, values, pairs }, Observation::Dense(hm)) = (f, h) else {
             return false;
         };
@@ -2712,6 +2714,40 @@ mod tests {
             assert_eq!(same(u0, u1), !one, "U of the two paths the same bits: {}", !one);
             assert_eq!(same(p0, p1), !one, "P⁺ of the two paths the same bits: {}", !one);
             assert!(same(g0, g1), "the gated P⁻ is the predict's sweep on both paths");
+        }
+    }
+
+    /// The one-sweep `U` keeps `Q Hᵀ` for the `H` it was made for, until
+    /// `prepare` (a new filter, whose `Q` may differ) or another `H`.
+    #[test]
+    fn one_sweep_noise_product_follows_h_and_prepare() {
+        let base = small_base();
+        let n = base.dim();
+        let a = DMatrix::from_fn(n, n, |i, j| v(i, j, 0.5));
+        let p = &a * a.transpose() + DMatrix::identity(n, n);
+        let values = DMatrix::from_fn(n, 4, |i, j| v(i, j, 0.9));
+        let f = Jacobian::BlockLowRank {
+            base: &base,
+            values: &values,
+            pairs: 2,
+        };
+        let mut dense_f = base.to_dense();
+        dense_f.gemm(1.0, &values.columns(0, 2), &values.columns(2, 2).transpose(), 1.0);
+        let fpf = &dense_f * &p * dense_f.transpose();
+        let mut backend = ModalBackend::default();
+        let mut u = DMatrix::zeros(n, 2);
+        for (q_seed, h_seed, prepare) in [(1.5, 2.5, true), (1.5, 3.5, false), (0.2, 3.5, true)] {
+            let b = DMatrix::from_fn(n, n, |i, j| v(i, j, q_seed));
+            let q = &b * b.transpose() * 0.01;
+            let hm = DMatrix::from_fn(2, n, |i, j| v(i, j, h_seed));
+            if prepare {
+                backend.prepare(n, 2);
+            }
+            assert!(backend.prior_cross_covariance(&p, f, &q, Observation::Dense(&hm), &mut u));
+            assert!(backend.one_sweep);
+            let want = (&fpf + &q) * hm.transpose();
+            let err = (&u - &want).amax() / want.amax();
+            assert!(err <= 2e-14, "Q {q_seed}, H {h_seed}: relative difference {err:e}");
         }
     }
 
