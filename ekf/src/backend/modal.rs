@@ -2651,8 +2651,9 @@ mod tests {
     /// 2 × 2 the default back end takes the two sweeps, bit for bit those
     /// of [`ModalBackend::two_sweeps`]; on a base of small blocks it takes
     /// `U` from the old `P` and `P⁺` in one sweep, within rounding of the
-    /// dense `P⁻ Hᵀ` and Joseph form (2e-14 of the largest entry: sums of
-    /// at most `n` products, in another order).
+    /// dense `P⁻ Hᵀ` and Joseph form (`U`, `P⁻`: 2e-14 of the largest
+    /// entry, sums of at most `n` products in another order; `P⁺`: 5e-14 of
+    /// the largest entry of `P⁻`).
     #[test]
     fn one_sweep_step_where_the_blocks_allow_it() {
         for (base, one) in [(sample_base(), false), (small_base(), true)] {
@@ -2696,9 +2697,12 @@ mod tests {
                 let mut out = DMatrix::zeros(n, n);
                 assert!(backend.fused_covariance(&p, f, &q, h, Some(terms), &mut out));
                 // relative to P⁻, the size of the terms the Joseph form sums
-                // (here P⁺ is 28 times smaller)
+                // (here P⁺ is 28 times smaller, and the reference's own
+                // product form, with an explicit S⁻¹, rounds differently):
+                // measured 1.4e-14 with the 5 × 5 and 6 × 6 blocks, 2.9e-15
+                // without
                 let err = (&out - &want_p).amax() / prior.amax();
-                assert!(err <= 2e-14, "P⁺: difference {err:e} of the largest entry of P⁻");
+                assert!(err <= 5e-14, "P⁺: difference {err:e} of the largest entry of P⁻");
                 assert_eq!(out, out.transpose(), "exactly symmetric");
                 // gated: P⁻
                 let mut gated = DMatrix::zeros(n, n);
