@@ -857,6 +857,10 @@ impl<P: ProcessModel, M: MeasurementModel, B: Backend> Ekf<P, M, B> {
     }
 
     /// One filter step: [`Ekf::predict`], then [`Ekf::update`] with `z`.
+    /// A back end with a fused path ([`Backend::prior_cross_covariance`])
+    /// runs both in one call: the same result as the separate calls, bit
+    /// for bit or to rounding as that back end documents
+    /// ([`crate::ModalBackend`]).
     ///
     /// # Errors
     /// As [`Ekf::predict`] and [`Ekf::update`]; a wrongly sized `z` is

@@ -14,7 +14,7 @@
 //! | [`DenseBackend`] | forms `F`; two full products, `4 n³` flops | forms `I - K H`; two full products, `4 n³` flops |
 //! | [`StructuredBackend`] | `F₀ P` plus rank-`r` terms, lower half of `(F P) Fᵀ`: `3 n³` flops (faer), never forms `F` | `P + K Vᵀ + V Kᵀ`, lower half: `2 n² m` flops, never forms `K H` |
 //!
-//! | [`ModalBackend`] | for [`Jacobian::BlockLowRank`] `F = Λ + L Rᵀ`: `W = P Λᵀ` (`O(n² b̄)`), then one sweep of the lower half (`Λ W`, `Q`, rank-`2r` terms `O(n² r)`) writing both halves | `U = P⁻ Hᵀ` by a register-tile panel product, `P⁺` by the same sweep in its plain mode (rank-`2m` Joseph terms on `P⁻`); `Ekf::step` runs both in one call ([`Backend::prior_cross_covariance`]), bit for bit the separate path |
+//! | [`ModalBackend`] | for [`Jacobian::BlockLowRank`] `F = Λ + L Rᵀ`: `W = P Λᵀ` (`O(n² b̄)`), then one sweep of the lower half (`Λ W`, `Q`, rank-`2r` terms `O(n² r)`) writing both halves | `U = P⁻ Hᵀ` by a register-tile panel product, `P⁺` by the same sweep in its plain mode (rank-`2m` Joseph terms on `P⁻`); `Ekf::step` runs both in one call ([`Backend::prior_cross_covariance`]), bit for bit the separate path, or, where every block of `Λ` is 1 × 1 or a nearly normal 2 × 2 ([`BlockDiagonalMatrix::allows_one_sweep`]), `U` from the old `P` and `P⁺` in one sweep (rank `2r + m`), to rounding |
 //! | [`SparseBackend`] | for [`Jacobian::SparseImplicit`]: sparse `R P`, LU solves `L⁻¹ (·)` with `n` right-hand sides, twice; never forms `Φ` | as the structured one |
 //!
 //! The sparse back end's Jacobian is the implicit step of `E η̇ = Ã η`
