@@ -2208,15 +2208,11 @@ impl ModalBackend {
     ) {
         let (m, n) = h.shape();
         let k = 2 * self.rank;
-        if !self.ht.as_ref().is_some_and(|c| c.fits(h)) {
-            self.ht = Some(Transposed {
-                h: h.clone(),
-                ht: h.transpose(),
-            });
+        let (ht, made) = transposed(&mut self.ht, h);
+        if made {
             // made for the `H` of the `Hᵀ` kept
             self.noise = None;
         }
-        let ht = &self.ht.as_ref().expect("set above").ht;
         #[cfg(debug_assertions)]
         if let Some(c) = &self.noise {
             debug_assert!(c.q == *q, "the filter's Q changed between steps");
@@ -2471,14 +2467,21 @@ impl Backend for ModalBackend {
 /// `u ← p Hᵀ` by [`panel_product`], with `Hᵀ` kept in `cache` between calls.
 fn times_transpose(cache: &mut Option<Transposed>, p: &DMatrix<f64>, h: &DMatrix<f64>, u: &mut DMatrix<f64>) {
     let (m, n) = h.shape();
-    if !cache.as_ref().is_some_and(|c| c.fits(h)) {
+    let (ht, _) = transposed(cache, h);
+    panel_product(p.as_slice(), ht.as_slice(), u.as_mut_slice(), n, m);
+}
+
+/// `Hᵀ` from `cache`, made again (and `true` returned with it) if the
+/// cache holds another `H`.
+fn transposed<'c>(cache: &'c mut Option<Transposed>, h: &DMatrix<f64>) -> (&'c DMatrix<f64>, bool) {
+    let made = !cache.as_ref().is_some_and(|c| c.fits(h));
+    if made {
         *cache = Some(Transposed {
             h: h.clone(),
             ht: h.transpose(),
         });
     }
-    let ht = &cache.as_ref().expect("set above").ht;
-    panel_product(p.as_slice(), ht.as_slice(), u.as_mut_slice(), n, m);
+    (&cache.as_ref().expect("set above").ht, made)
 }
 
 #[cfg(test)]
