@@ -142,8 +142,22 @@ struct Group {
     kernel: u8,
     /// Tri: the diagonal, sub- and super-diagonal, then the component's
     /// input columns; Dense: the columns of Φ_b, then the input columns.
-    data: Vec<[f64; LANES]>,
+    data: Vec<Chunk>,
 }
+
+/// Eight rows of one column of a group, on a 64-byte boundary: one
+/// AVX-512 load (two AVX2 loads) that never straddles two cache lines.
+/// With a plain `Vec<[f64; 8]>` (16-byte aligned) where the columns fell
+/// was the allocator's choice, different from one build of the integrator
+/// to the next. The same arithmetic in the same order, so the same bits
+/// (the digest of `truth_profile modal 5.0` stays fa3f51d862de384e).
+/// Measured (session 18; 10 processes of each build, alternated, 8 runs
+/// of the 5 s run-up each): median 58.0 → 54.8 ms, fastest 51.7 → 48.9 ms;
+/// the machine's own swings (51–74 ms within one process, same alignment)
+/// are larger than the gain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(64))]
+struct Chunk([f64; LANES]);
 
 #[derive(Debug, Clone, Copy)]
 enum Kind {
@@ -166,7 +180,7 @@ fn groups_of(slot: usize, rows: usize, kind: Kind, cols: &[&[f64]]) -> Vec<Group
             for ci in c0..c0 + g {
                 let mut chunk = [0.0; LANES];
                 chunk.copy_from_slice(&col[ci * LANES..(ci + 1) * LANES]);
-                data.push(chunk);
+                data.push(Chunk(chunk));
             }
         }
         out.push(Group {
@@ -729,7 +743,7 @@ fn tri_fixed<const G: usize, const NI: usize>(g: &Group, z: &[f64], next: &mut [
     let s = g.slot;
     let cols = g.data.as_chunks::<G>().0;
     let (diag, rest) = cols.split_first_chunk::<3>().expect("three diagonals");
-    let inputs: &[[[f64; LANES]; G]; NI] = rest[..NI].try_into().expect("NI input columns");
+    let inputs: &[[Chunk; G]; NI] = rest[..NI].try_into().expect("NI input columns");
     // one bounds check for the three shifted views (the guard zeros make
     // s − 1 and s + span + 1 valid)
     let win = &z[s - 1..s + span + 1];
@@ -739,7 +753,7 @@ fn tri_fixed<const G: usize, const NI: usize>(g: &Group, z: &[f64], next: &mut [
     let mut acc = [[0.0f64; LANES]; G];
     for ((a, d), z) in acc.iter_mut().zip(&diag[0]).zip(zc) {
         for k in 0..LANES {
-            a[k] = d[k] * z[k];
+            a[k] = d.0[k] * z[k];
         }
     }
     multiply_add(&mut acc, &diag[1], zm);
@@ -762,11 +776,11 @@ fn dense_fixed<const G: usize, const B: usize, const NI: usize>(g: &Group, z: &[
     let zb: &[f64; B] = z[z_start..z_start + B].try_into().expect("B coordinates");
     let cols = g.data.as_chunks::<G>().0;
     let (phi, rest) = cols.split_first_chunk::<B>().expect("B columns of phi");
-    let inputs: &[[[f64; LANES]; G]; NI] = rest[..NI].try_into().expect("NI input columns");
+    let inputs: &[[Chunk; G]; NI] = rest[..NI].try_into().expect("NI input columns");
     let mut acc = [[0.0f64; LANES]; G];
     for (a, c) in acc.iter_mut().zip(&phi[0]) {
-        for k in 0..LANES {
-            a[k] = c[k] * zb[0];
+        for (a, &c) in a.iter_mut().zip(&c.0) {
+            *a = c * zb[0];
         }
     }
     for j in 1..B {
@@ -805,7 +819,7 @@ fn group<const G: usize>(g: &Group, z: &[f64], w: &[f64], next: &mut [f64]) {
             // expression were compiled to scalar code)
             for ((a, d), z) in acc.iter_mut().zip(&cols[0]).zip(zc) {
                 for k in 0..LANES {
-                    a[k] = d[k] * z[k];
+                    a[k] = d.0[k] * z[k];
                 }
             }
             multiply_add(&mut acc, &cols[1], zm);
@@ -816,8 +830,8 @@ fn group<const G: usize>(g: &Group, z: &[f64], w: &[f64], next: &mut [f64]) {
             let zb = &z[z_start..z_start + z_len];
             let (phi, inputs) = cols.split_at(z_len);
             for (a, c) in acc.iter_mut().zip(&phi[0]) {
-                for k in 0..LANES {
-                    a[k] = c[k] * zb[0];
+                for (a, &c) in a.iter_mut().zip(&c.0) {
+                    *a = c * zb[0];
                 }
             }
             for (col, &zj) in phi[1..].iter().zip(&zb[1..]) {
@@ -841,20 +855,20 @@ fn chunks<const G: usize>(x: &[f64]) -> &[[f64; LANES]; G] {
 }
 
 #[inline(always)]
-fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[[f64; LANES]; G], wj: f64) {
+fn accumulate<const G: usize>(acc: &mut [[f64; LANES]; G], col: &[Chunk; G], wj: f64) {
     for (a, c) in acc.iter_mut().zip(col) {
-        for k in 0..LANES {
-            a[k] = c[k].mul_add(wj, a[k]);
+        for (a, &c) in a.iter_mut().zip(&c.0) {
+            *a = c.mul_add(wj, *a);
         }
     }
 }
 
 /// acc += x ∘ z, element by element.
 #[inline(always)]
-fn multiply_add<const G: usize>(acc: &mut [[f64; LANES]; G], x: &[[f64; LANES]; G], z: &[[f64; LANES]; G]) {
+fn multiply_add<const G: usize>(acc: &mut [[f64; LANES]; G], x: &[Chunk; G], z: &[[f64; LANES]; G]) {
     for ((a, x), z) in acc.iter_mut().zip(x).zip(z) {
         for k in 0..LANES {
-            a[k] = x[k].mul_add(z[k], a[k]);
+            a[k] = x.0[k].mul_add(z[k], a[k]);
         }
     }
 }
