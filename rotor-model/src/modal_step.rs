@@ -151,11 +151,12 @@ struct Group {
 /// was the allocator's choice, different from one build of the integrator
 /// to the next. The same arithmetic in the same order, so the same bits
 /// (the digest of `truth_profile modal 5.0` stays fa3f51d862de384e).
-/// Measured (session 18; 10 processes of each build, alternated, 8 runs
-/// of the 5 s run-up each): median 58.0 → 54.8 ms, fastest 51.7 → 48.9 ms;
-/// the machine's own swings (51–74 ms within one process, same alignment)
-/// are larger than the gain.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Measured (session 18; processes of each build alternated, 8 runs of
+/// the 5 s run-up each): 10 processes each, median 58.0 → 54.8 ms,
+/// fastest 51.7 → 48.9 ms; again with this code's loops, 6 each, median
+/// 54.0 → 53.0 ms, fastest 51.1 → 47.7 ms. The machine's own swings
+/// (51–74 ms within one process, same alignment) are larger than the gain.
+#[derive(Debug, Clone, Copy)]
 #[repr(C, align(64))]
 struct Chunk([f64; LANES]);
 
