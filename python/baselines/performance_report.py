@@ -173,7 +173,13 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   the time goes now (perf samples): the sweep 36 %, `U`'s panel product `P (Λᵀ Hᵀ)` 11 %,
   `W = P Λᵀ` 11 %, the rest of `U` 7 %, the update's terms (`S⁻¹`, `U N`) 6 %, the
   low-rank set-up 3 %, the process model, `S`, the gain and the rest of the filter about
-  26 %. Callgrind does not see the one sweep: under valgrind faer runs its AVX2 code,
+  26 %. Sessions 18 and 19 did not change the EKF code. Session 19's run of this script
+  (the committed one) gave 5.7 µs against filterpy's 123.5 µs (21.8×; filterpy's second
+  round took 197.1 µs): the same code as session 17's 16.0×, so the 20× goal is met in
+  this run by the machine's phase as much as by the code, and the ≤ 5 µs aim is still
+  not. Session 19 tried and dropped writing `W = P Λᵀ` inside the sweep, each column
+  group's blocks just before its tiles, so that `W` is read back from L1 (profile notes):
+  no gain. Callgrind does not see the one sweep: under valgrind faer runs its AVX2 code,
   whose basis of the paper rotor keeps blocks of 3, 3 and 4 states, and there the default
   takes the two sweeps (103.4k instructions, 103.2k in session 16). The FMA floor of the covariance kernels (`ekf/examples/fma_rate.rs`: 0.19–0.22
   ns per 8-lane FMA with 8 or more chains in flight) is about 2 µs: the sweeps' lower
@@ -231,7 +237,11 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   the truth code; its two runs of this script gave 36.0× (84.3 ms against 3.04 s, NOT met)
   and 67.2× (78.6 ms against 5.29 s, met; the committed run). Session 17 did not change it
   either; its run gave 35.3× (85.2 ms against 3.00 s, NOT met; numpy's first round took
-  4.56 s).
+  4.56 s). Session 18 put the modal step's column chunks on 64-byte boundaries, bit for
+  bit (profile notes). Session 19's run (the committed one) gave 49.4× (76.4 ms against
+  3.78 s; NOT met, by 1 %), while the same loop with its set-up, benched just before,
+  took 58.3 ms (64.8×): the integration bench's ten samples split into 48.0–50.5 ms (3)
+  and 63.9–77.3 ms (7), a change of the machine's phase within a minute.
 - Truth ≥ 50× numpy and ≥ 20 run-ups/s: both met on session 10's Zen 5 machine (AVX-512,
   where the Modal kernels' 8-row chunks fill one register; run-ups 36–40 per second, the
   truth 53–56× numpy), and on sessions 8–9's AVX2 EPYC 50× was met by 6.6 % and 20
@@ -298,7 +308,35 @@ WHAT_IS_LEFT = """Every goal marked NOT met in the table at the top, with where 
   cond(T) 137, on an Intel Xeon with AVX-512 and on session 10's Zen 5 EPYC with AVX-512;
   3 + 5 + 10, cond(T) 223, on sessions 5–9's AMD EPYC with AVX2), so instruction counts and
   times are comparable only on one kind of CPU."""
-PROFILE_NOTES = """Session 17 (same Zen 5 machine), EKF paper step, modal back end. Changed:
+PROFILE_NOTES = """Session 19 (same Zen 5 machine), EKF paper step, modal back end. Tried and
+dropped, no code kept: `W = P Λᵀ` written by the sweep itself where `Λ` has no block larger
+than 2 × 2, each 4-column group's blocks just before its tiles read them, so that `W` comes
+back from L1 instead of L2 (P, W, Q and P⁺ take about 45 KB each, L1 is 48 KB). Bit for
+bit (a unit test compared it with the sweep on the whole `W`). perf samples of
+`modal_step_profile paper modal 100` (shares of the whole process, its set-up included):
+the merged sweep 19.3 % against 13.4 % + 5.7 % for the sweep and `W` apart; interleaved whole processes (`paper modal 200`, 8 each): median 6.95
+against 6.30 µs, spreads 5.9–8.3 and 5.7–8.6 µs. So the re-read of `W` was not what
+bounds the sweep. On the way: the first version passed a closure to `V4::vectorize`, and
+with the fill's loops inlined LLVM left the closure's `call_once` shim (which has no
+`#[inline(always)]`) out of line, outside the target features, so every intrinsic became
+a call and the step took 85 µs; a type implementing `pulp::NullaryFnOnce` with an
+`#[inline(always)]` `call` fixed that. The kernels that stay (`lower_sweep`, the panel
+products) were checked in the same profile: their intrinsics are inlined.
+
+Session 18 (same machine), truth, modal step. Changed: each group's columns are stored
+in `#[repr(C, align(64))]` chunks of 8 rows instead of `[f64; 8]` (16-byte aligned, so
+where a chunk sat on a cache line was the allocator's choice), so that one AVX-512 load
+is one cache line. The same operations in the same order: `truth_profile modal 5.0`
+digest fa3f51d862de384e before and after. Interleaved whole processes (a temporary
+harness: one integrator cloned 8 times per process, each advanced 5 s): 10 processes per
+build, median 58.0 → 54.8 ms, fastest 51.7 → 48.9 ms; 6 per build after clippy's loop
+rewrites, median 54.0 → 53.0 ms, fastest 51.1 → 47.7 ms. That is 2–6 %, less than the
+machine's own swings (51–74 ms within one process). Measured and not adopted: the
+estimator's looser basis (max_condition 10: 62 blocks, none above 2 × 2, cond(T) 226
+against 137) for the truth, 0.938× and 0.955× of the time, which changes every truth bit
+and digest.
+
+Session 17 (same Zen 5 machine), EKF paper step, modal back end. Changed:
 where the estimator's basis has only 1 × 1 and 2 × 2 blocks and every 2 × 2 block is nearly
 normal (`BlockDiagonalMatrix::allows_one_sweep`: Henrici's departure `‖b‖_F² / (|λ₁|² +
 |λ₂|²)` after balancing the off-diagonal entries at most 10; the paper rotor's largest is
