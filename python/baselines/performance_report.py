@@ -314,14 +314,16 @@ than 2 × 2, each 4-column group's blocks just before its tiles read them, so th
 back from L1 instead of L2 (P, W, Q and P⁺ take about 45 KB each, L1 is 48 KB). Bit for
 bit (a unit test compared it with the sweep on the whole `W`). perf samples of
 `modal_step_profile paper modal 100` (shares of the whole process, its set-up included):
-the merged sweep 19.3 % against 13.4 % + 5.7 % for the sweep and `W` apart; interleaved whole processes (`paper modal 200`, 8 each): median 6.95
-against 6.30 µs, spreads 5.9–8.3 and 5.7–8.6 µs. So the re-read of `W` was not what
+the merged sweep 19.3 % against 13.4 % + 5.7 % for the sweep and `W` apart; interleaved
+whole processes (`paper modal 200`, 8 each): median 6.95 against 6.30 µs, spreads 5.9–8.3
+and 5.7–8.6 µs. So the re-read of `W` was not what
 bounds the sweep. On the way: the first version passed a closure to `V4::vectorize`, and
 with the fill's loops inlined LLVM left the closure's `call_once` shim (which has no
 `#[inline(always)]`) out of line, outside the target features, so every intrinsic became
 a call and the step took 85 µs; a type implementing `pulp::NullaryFnOnce` with an
 `#[inline(always)]` `call` fixed that. The kernels that stay (`lower_sweep`, the panel
-products) were checked in the same profile: their intrinsics are inlined.
+products) were checked in a profile of the committed build: no intrinsic appears there as
+a function of its own.
 
 Session 18 (same machine), truth, modal step. Changed: each group's columns are stored
 in `#[repr(C, align(64))]` chunks of 8 rows instead of `[f64; 8]` (16-byte aligned, so
